@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# Soak (not part of CI): the demo for 10 minutes (or $1 seconds) at 1 kHz on the simulator,
+# Soak (not part of CI): the demo for 10 minutes (or $1 seconds) at 1 kHz on the simulator, the
+# stylus on its built-in looped motion (`--stylus device`: the task never completes, so it runs on),
 # reporting panics, memory growth per process and haptic deadline misses. Writes the summary to
 # soak-summary.json and the processes' logs to soak.log in the current directory.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-600}
 cargo build --release --workspace
-./target/release/teleopd demo --seconds "$secs" --summary-json soak-summary.json 2> soak.log || true
+./target/release/teleopd demo --stylus device --seconds "$secs" --summary-json soak-summary.json 2> soak.log || true
 panics=$(grep -c "panicked" soak.log || true)
 /usr/bin/python3 - "$panics" <<'PY'
 import json, sys

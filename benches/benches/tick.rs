@@ -1,7 +1,17 @@
-//! Per-tick compute of the three processes, each part alone and one whole tick together, with
-//! the heap allocations each makes (counted by a wrapping global allocator, printed first).
+//! Per-tick compute of the three processes: each part alone (uncached, on fixed inputs), and
+//! the tick the running processes do (with their IK caches) on a stream of changing stylus
+//! samples; the heap allocations of each (counted by a wrapping global allocator) and the
+//! per-tick time distribution of the running tick are printed first.
 //!
 //! `cargo bench -p teleop-benches --bench tick` (release profile; see BENCHMARKS.md).
+//!
+//! Names: `youbot_ik_*_uncached` call `robot_proxy::kinematics::ik` directly, as nothing in the
+//! running tick does; `teleopd_tick_*` and `whole_tick_*` run the processes' own code
+//! (`Core::step`, `Proxy::tick`), which caches the IK of the last Q_s. `*_motion` streams the
+//! built-in mock motion (drive, turn, then move the arm: Q_s changes on most manipulation ticks,
+//! a cache miss each), `*_carrying_pose` only its driving part (Q_s stays at the carrying pose:
+//! every tick a cache hit). Criterion's figure for a stream is the mean over the stretch of it
+//! each sample covers; the per-tick median is the printed distribution.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use daemon::core::Core;
@@ -16,10 +26,11 @@ use robot_proxy::driver::DriverState;
 use robot_proxy::mecanum;
 use robot_proxy::proxy::{Proxy, ProxyLimits};
 use shm_types::ipc::Gate;
-use shm_types::{DeviceStatus, ForceCommand, RobotFeedback, StylusState};
+use shm_types::{DeviceStatus, ForceCommand, RobotCommand, RobotFeedback, StylusState};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::hint::black_box;
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
 struct Counting;
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
@@ -44,83 +55,185 @@ static GLOBAL: Counting = Counting;
 
 const MS: u64 = 1_000_000;
 
-/// A stylus pushed forward and to the left, joints in the paper convention.
+/// A stylus pushed forward and to the left, joints in the paper convention (the parts' input).
 const JOINTS: [f64; 6] = [0.12, 0.7, 0.45, 0.1, -0.2, 0.3];
 
-fn feedback_sample(seq: u64, stamp_ns: u64) -> RobotFeedback {
+/// The haptic loop's rate over robot-proxy's (1 kHz / 100 Hz, the defaults): the proxy ticks,
+/// and its feedback reaches teleopd, on every 10th haptic tick.
+const PROXY_EVERY: u64 = 10;
+
+/// Where the built-in mock motion (`Script::default_motion`) stops driving and turning the base
+/// and starts moving the arm, s into its loop: a 0.5 s rest, then forward and back, left, right
+/// and back (1.0 + 0.5, 1.0 + 0.3, 0.8 + 0.4, 1.2 + 0.4, 0.8 + 0.3 s of move + hold).
+const DRIVE_PART_S: f64 = 7.2;
+
+/// One tick's input: the stylus joints and what the robot's sensors report.
+#[derive(Clone, Copy)]
+struct Input {
+    joints: [f64; 6],
+    state: DriverState,
+}
+
+/// Far from everything (d = 2 m): ξ_s = 0 exactly (every tanh saturates), so Q_s is the
+/// carrying pose and the base drives.
+fn far() -> DriverState {
+    DriverState { connected: true, d: 2.0, d_bo: [2.0, 0.3], d_st: [2.5, 0.0, 0.1], ..Default::default() }
+}
+
+/// At the target (d = 0.12 m, below d1): ξ_s ≈ 1, Q_s follows the stylus; the arm touches.
+fn near() -> DriverState {
+    DriverState { connected: true, d: 0.12, d_bo: [0.6, 0.1], d_st: [0.12, -0.03, 0.05], f_tou: [0.0, 0.0, 0.4], arm_joints: [0.1, 0.3, 0.9, 0.4, 0.0], ..Default::default() }
+}
+
+/// The built-in mock motion sampled at 1 kHz, one loop (or its first `until_s`), with the robot
+/// far while the stylus drives and turns, and at the target while it moves the arm.
+fn motion(until_s: f64) -> Vec<Input> {
+    let script = haptic_driver::script::Script::default_motion();
+    let n = (script.duration_s().min(until_s) * 1e3).round() as usize;
+    (0..n)
+        .map(|k| {
+            let t = k as f64 * 1e-3;
+            Input { joints: script.sample(t).0, state: if t < DRIVE_PART_S { far() } else { near() } }
+        })
+        .collect()
+}
+
+fn feedback_of(seq: u64, now: u64, st: &DriverState) -> RobotFeedback {
     RobotFeedback {
         seq,
-        stamp_ns,
+        stamp_ns: now,
         status: shm_types::driver_status::CONNECTED | shm_types::driver_status::SIMULATED,
-        d: 0.42,
-        d_bo: [0.42, 0.1],
-        d_st: [0.12, -0.03, 0.05],
-        f_tou: [0.0, 0.0, 0.4],
-        arm_joints: [0.1, 0.3, 0.9, 0.4, 0.0],
-        gripper: 0.01,
+        d: st.d,
+        d_bo: st.d_bo,
+        d_st: st.d_st,
+        f_tou: st.f_tou,
+        arm_joints: st.arm_joints,
         ..Default::default()
     }
 }
 
-/// Everything one tick of the three processes computes, without shared memory: the haptic
-/// pipeline (FK, sample), teleopd's gate + core step (ξ, mapping, force, youBot IK for the joint
-/// targets), robot-proxy's gate + tick (IK again, limits) and the wheel speeds (Eq. 3), and the
-/// haptic side's force gate + rendering.
+/// teleopd's work per wake-up (run.rs without the ports and the recorder): admit the stylus
+/// sample (and, every 10th tick, robot feedback), `Core::step` — ξ, mapping, force, and the
+/// joint targets through the core's IK cache.
+struct TeleopdTick {
+    inputs: Vec<Input>,
+    /// the stylus samples of `inputs`, renumbered and restamped as they are replayed
+    samples: Vec<StylusState>,
+    core: Core,
+    gates: [Gate; 2],
+    k: usize,
+    n: u64,
+    now: u64,
+}
+
+impl TeleopdTick {
+    fn new(inputs: Vec<Input>) -> Self {
+        let stack = StackConfig::default();
+        let mut pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
+        let samples = inputs.iter().map(|i| pipe.stylus_sample(MS, &Reading { joints: i.joints, buttons: 0 }, DeviceStatus::Ok)).collect();
+        Self { inputs, samples, core: Core::new(&stack), gates: Default::default(), k: 0, n: 0, now: 1_000 * MS }
+    }
+
+    fn tick(&mut self) -> RobotCommand {
+        self.now += MS;
+        self.n += 1;
+        let now = self.now;
+        let mut s = self.samples[self.k];
+        (s.seq, s.stamp_ns) = (self.n, now);
+        if self.n.is_multiple_of(PROXY_EVERY) {
+            let fb = feedback_of(self.n / PROXY_EVERY, now - MS / 2, &self.inputs[self.k].state);
+            if self.gates[1].admit(&fb, now).is_ok() {
+                self.core.on_feedback(&fb, now);
+            }
+        }
+        self.k = (self.k + 1) % self.inputs.len();
+        if self.gates[0].admit(&s, now).is_ok() {
+            self.core.on_stylus(&s, now);
+        }
+        let out = self.core.step(now);
+        black_box(out.force);
+        out.command
+    }
+}
+
+/// One 1 ms tick of the running system, without shared memory: the haptic pipeline (FK, the
+/// stylus sample, the force answering it rendered), teleopd's gates and `Core::step`, and on
+/// every 10th tick robot-proxy's (its 100 Hz): admit the newest command, `Proxy::tick` (IK through
+/// its cache, limits), the wheel speeds (Eq. 3), the feedback it publishes.
 struct WholeTick {
+    inputs: Vec<Input>,
     pipe: Pipeline,
     core: Core,
     proxy: Proxy,
     base: mecanum::MecanumParams,
+    /// stylus, feedback (teleopd); force (haptic driver); command (proxy)
     gates: [Gate; 4],
+    /// the newest command and feedback, waiting in their ports
+    cmd: Option<RobotCommand>,
+    fb: Option<RobotFeedback>,
+    k: usize,
+    n: u64,
     now: u64,
     fb_seq: u64,
-    /// Q_s of the last tick (to see which IK path it takes)
-    last_q_s: [f64; 3],
 }
 
 impl WholeTick {
-    fn new() -> Self {
+    fn new(inputs: Vec<Input>) -> Self {
         let stack = StackConfig::default();
         let limits = ProxyLimits { deadman_ns: 100 * MS, max_v: stack.robot.base.max_v, max_omega: stack.robot.base.max_omega };
         Self {
+            inputs,
             pipe: Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n),
             core: Core::new(&stack),
             proxy: Proxy::new(stack.robot.youbot.clone(), limits),
             base: stack.robot.base.clone(),
             gates: Default::default(),
+            cmd: None,
+            fb: None,
+            k: 0,
+            n: 0,
             now: 1_000 * MS,
             fb_seq: 0,
-            last_q_s: [0.0; 3],
         }
     }
 
-    fn tick(&mut self, joints: [f64; 6]) -> [f64; 3] {
+    /// The rendered force and the command teleopd sent.
+    fn tick(&mut self) -> ([f64; 3], RobotCommand) {
         self.now += MS;
+        self.n += 1;
         let now = self.now;
+        let input = self.inputs[self.k];
+        self.k = (self.k + 1) % self.inputs.len();
         // haptic-driver: reading → stylus sample
-        let s = self.pipe.stylus_sample(now, &Reading { joints, buttons: 0 }, DeviceStatus::Ok);
-        // teleopd: admit the stylus and the newest feedback, step
-        self.fb_seq += 1;
-        let fb = feedback_sample(self.fb_seq, now);
+        let s = self.pipe.stylus_sample(now, &Reading { joints: input.joints, buttons: 0 }, DeviceStatus::Ok);
+        // teleopd, woken by the sample: admit it and the newest feedback, step
         if self.gates[0].admit(&s, now).is_ok() {
             self.core.on_stylus(&s, now);
         }
-        if self.gates[1].admit(&fb, now).is_ok() {
-            self.core.on_feedback(&fb, now);
+        if let Some(fb) = self.fb.take() {
+            if self.gates[1].admit(&fb, now).is_ok() {
+                self.core.on_feedback(&fb, now);
+            }
         }
         let out = self.core.step(now);
-        self.last_q_s = out.command.q_s;
-        // robot-proxy: admit the command, IK, limits, wheel speeds
-        if self.gates[2].admit(&out.command, now).is_ok() {
-            self.proxy.on_command(now, &out.command);
-        }
-        let dc = self.proxy.tick(now, &DriverState { connected: true, ..Default::default() });
-        let (vx, vy) = mecanum::paper_from_base(dc.twist.forward, dc.twist.left);
-        let wheels = mecanum::wheels_from_twist(&self.base, vx, vy, dc.twist.yaw_rate);
-        black_box(wheels);
+        self.cmd = Some(out.command);
         // haptic-driver: admit the force, render
-        let f: Option<ForceCommand> = self.gates[3].admit(&out.force, now).is_ok().then_some(out.force);
-        self.pipe.force(now, f.as_ref())
+        let f: Option<ForceCommand> = self.gates[2].admit(&out.force, now).is_ok().then_some(out.force);
+        let rendered = self.pipe.force(now, f.as_ref());
+        // robot-proxy at its rate: the newest command, IK (cached), limits, wheel speeds, feedback
+        if self.n.is_multiple_of(PROXY_EVERY) {
+            if let Some(c) = self.cmd.take() {
+                if self.gates[3].admit(&c, now).is_ok() {
+                    self.proxy.on_command(now, &c);
+                }
+            }
+            let dc = self.proxy.tick(now, &input.state);
+            let (vx, vy) = mecanum::paper_from_base(dc.twist.forward, dc.twist.left);
+            black_box(mecanum::wheels_from_twist(&self.base, vx, vy, dc.twist.yaw_rate));
+            self.fb_seq += 1;
+            self.fb = Some(self.proxy.feedback(self.fb_seq, now, &input.state, true));
+        }
+        (rendered, out.command)
     }
 }
 
@@ -134,6 +247,36 @@ fn allocs_per_call(n: u64, mut f: impl FnMut()) -> f64 {
     (ALLOCS.load(Ordering::Relaxed) - a) as f64 / n as f64
 }
 
+/// Over `loops` passes of a stream: how often Q_s changed (teleopd's IK cache missed), how often
+/// that Q_s needs the clamped IK, and each tick's time (Instant-timed: includes ~2 clock reads).
+fn stream_profile(name: &str, inputs: &[Input], loops: usize) -> (u64, u64) {
+    let youbot = StackConfig::default().robot.youbot;
+    let mut w = WholeTick::new(inputs.to_vec());
+    let (mut misses, mut clamped, mut last) = (0u64, 0u64, [f64::NAN; 3]);
+    let mut ns = Vec::with_capacity(inputs.len() * loops);
+    for _ in 0..inputs.len() * loops {
+        let t0 = Instant::now();
+        let (_, c) = black_box(w.tick());
+        ns.push(t0.elapsed().as_nanos() as u64);
+        if c.q_s != last {
+            misses += 1;
+            clamped += robot_proxy::kinematics::ik(&youbot, c.q_s).clamped as u64;
+            last = c.q_s;
+        }
+    }
+    ns.sort_unstable();
+    let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+    println!(
+        "  {name:<26} {:>6} ticks: Q_s changed on {misses} ({clamped} clamped); per tick p50 {:.2} µs, p90 {:.2}, p99 {:.2}, max {:.1}",
+        ns.len(),
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        q(1.0)
+    );
+    (misses, clamped)
+}
+
 fn parts(c: &mut Criterion) {
     let stack = StackConfig::default();
     let m = &stack.mapping;
@@ -145,13 +288,16 @@ fn parts(c: &mut Criterion) {
     let q_m = kinematics::q_m(omni, &JOINTS);
     let p_m = kinematics::p_m(omni, &JOINTS);
     let q_s = mapping.q_s(&x, q_m);
-    let mut wt = WholeTick::new();
+    let carry = mapping.carrying_pose();
+    let reach_target = robot_proxy::kinematics::fk(youbot, &[0.0, 0.5, 1.0, 0.8, 0.0]);
+    let full = motion(f64::INFINITY);
+    let driving = motion(DRIVE_PART_S);
     let mut pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
     let mut t = 1_000 * MS;
     let fc = ForceCommand { seq: 1, stamp_ns: t, f_e: [0.3, -0.2, 0.1], ..Default::default() };
 
-    println!("heap allocations per call (10 000 calls each):");
-    let report = |name: &str, a: f64| println!("  {name:<22} {a}");
+    println!("heap allocations per call (10 000 calls each; a stream: one loop of it):");
+    let report = |name: &str, a: f64| println!("  {name:<26} {a}");
     report("omni_fk", allocs_per_call(10_000, || {
         black_box((kinematics::p_m(omni, black_box(&JOINTS)), kinematics::q_m(omni, black_box(&JOINTS))));
     }));
@@ -171,29 +317,26 @@ fn parts(c: &mut Criterion) {
     report("mecanum", allocs_per_call(10_000, || {
         black_box(mecanum::wheels_from_twist(base, black_box(0.0), black_box(0.3), black_box(0.2)));
     }));
-    report("whole_tick", allocs_per_call(10_000, || {
-        black_box(wt.tick(black_box(JOINTS)));
+    let mut tt = TeleopdTick::new(full.clone());
+    report("teleopd_tick_motion", allocs_per_call(full.len() as u64, || {
+        black_box(tt.tick());
+    }));
+    let mut wt = WholeTick::new(full.clone());
+    report("whole_tick_motion", allocs_per_call(full.len() as u64, || {
+        black_box(wt.tick());
     }));
     println!();
 
     // Which path the youBot IK takes: in reach (closed form) or clamped to the reachable set
-    // (a numeric search). The arm's carrying pose and the built-in mock motion decide it.
-    let carry = mapping.carrying_pose();
-    let ik_carry = robot_proxy::kinematics::ik(youbot, carry);
-    println!("youBot IK: carrying pose {carry:?} clamped = {}", ik_carry.clamped);
-    println!("youBot IK: benchmark target {q_s:?} clamped = {}", robot_proxy::kinematics::ik(youbot, q_s).clamped);
-    let script = haptic_driver::script::Script::default_motion();
-    let mut w = WholeTick::new();
-    let (mut n, mut clamped) = (0u32, 0u32);
-    for k in 0..10_000 {
-        let (j, _) = script.sample(k as f64 * 1e-3);
-        w.tick(j);
-        n += 1;
-        clamped += robot_proxy::kinematics::ik(youbot, w.last_q_s).clamped as u32;
-    }
-    println!("youBot IK: {clamped} of {n} ticks of the built-in mock motion take the clamped path");
-    let reach_target = robot_proxy::kinematics::fk(youbot, &[0.0, 0.5, 1.0, 0.8, 0.0]);
+    // (a numeric search), and how often the running tick has to call it at all.
+    println!("youBot IK: carrying pose {carry:?} clamped = {}", robot_proxy::kinematics::ik(youbot, carry).clamped);
+    println!("youBot IK: fixed part-bench target {q_s:?} clamped = {}", robot_proxy::kinematics::ik(youbot, q_s).clamped);
     println!("youBot IK: reachable target {reach_target:?} clamped = {}", robot_proxy::kinematics::ik(youbot, reach_target).clamped);
+    println!("the running whole tick on the mock motion (3 loops; the proxy's IK runs on every 10th tick at most):");
+    stream_profile("whole_tick_motion", &full, 3);
+    let (misses, _) = stream_profile("whole_tick_carrying_pose", &driving, 3);
+    // the stream must be what its name says: one IK at the start, cache hits afterwards
+    assert!(misses <= 1, "the carrying-pose stream changed Q_s {misses} times");
     println!();
 
     let mut g = c.benchmark_group("tick");
@@ -215,19 +358,26 @@ fn parts(c: &mut Criterion) {
     g.bench_function("force", |b| {
         b.iter(|| feedback::feedback(m, black_box(&x), black_box([0.42, 0.1]), black_box([0.12, -0.03, 0.05]), black_box([0.0, 0.0, 0.4])))
     });
-    g.bench_function("youbot_ik", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(q_s))));
-    g.bench_function("youbot_ik_in_reach", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(reach_target))));
+    g.bench_function("youbot_ik_clamped_uncached", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(q_s))));
+    g.bench_function("youbot_ik_reachable_uncached", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(reach_target))));
     g.bench_function("mecanum", |b| b.iter(|| mecanum::wheels_from_twist(base, black_box(0.0), black_box(0.3), black_box(0.2))));
     let mut tr = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
-    let mut tt = t;
+    let mut ft = t;
     g.bench_function("force_render", |b| {
         b.iter(|| {
-            tt += MS;
-            let c = ForceCommand { stamp_ns: tt, ..fc };
-            tr.force(tt, Some(black_box(&c)))
+            ft += MS;
+            let c = ForceCommand { stamp_ns: ft, ..fc };
+            tr.force(ft, Some(black_box(&c)))
         })
     });
-    g.bench_function("whole_tick", |b| b.iter(|| wt.tick(black_box(JOINTS))));
+    let mut tt = TeleopdTick::new(full.clone());
+    g.bench_function("teleopd_tick_motion", |b| b.iter(|| tt.tick()));
+    let mut tt = TeleopdTick::new(driving.clone());
+    g.bench_function("teleopd_tick_carrying_pose", |b| b.iter(|| tt.tick()));
+    let mut wt = WholeTick::new(full);
+    g.bench_function("whole_tick_motion", |b| b.iter(|| wt.tick()));
+    let mut wt = WholeTick::new(driving);
+    g.bench_function("whole_tick_carrying_pose", |b| b.iter(|| wt.tick()));
     g.finish();
 }
 

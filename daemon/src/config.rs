@@ -35,6 +35,8 @@
 //! [mapping.constant_scale] # baseline S1 / cases C1, C4
 //! base_gain = 1.0          # 1/s and rad/(m·s): v = ξ_v·base_gain·x_m, ω = ξ_ω·base_gain·y_m
 //! arm_scale = 1.0          # one scale on θ1, r and h
+//! t_r = 0.23               # m, its own offset on r (the stylus neutral → r ≈ 0.45)
+//! t_h = 0.04               # m, its own offset on h (the stylus neutral → h ≈ 0.05)
 //! ```
 
 use serde::{Deserialize, Serialize};
@@ -179,11 +181,19 @@ pub struct ConstantScaleConfig {
     pub base_gain: f64,
     /// one scale for θ1, r and h
     pub arm_scale: f64,
+    /// T_r', T_h': the constant-scale mapping's own offsets on r and h, m. (choice) Not the
+    /// asymmetric T_s = (0.1, 0.2): at scale 1 the Omni's ~0.3 m of height would then span
+    /// h = 0.04..0.35 above the arm's base, above every table of the task. T_r' = 0.23 makes
+    /// both mappings agree in r at the stylus's neutral point (r_m 0.2175 → r 0.4475, as
+    /// 1.6·0.2175 + 0.1); T_h' = 0.04 puts the neutral (h_m 0.011) at h 0.05, the middle of the
+    /// heights the task needs (tables 0.10–0.25 m), so the baseline can do the task at all.
+    pub t_r: f64,
+    pub t_h: f64,
 }
 
 impl Default for ConstantScaleConfig {
     fn default() -> Self {
-        Self { base_gain: 1.0, arm_scale: 1.0 }
+        Self { base_gain: 1.0, arm_scale: 1.0, t_r: 0.23, t_h: 0.04 }
     }
 }
 
@@ -228,6 +238,15 @@ impl MappingConfig {
                 format!("{key_prefix}.gains.t_r"),
                 format!("must lie inside limits.r_range {:?} (the carrying pose)", l.r_range),
             ));
+        }
+        let c = &self.constant_scale;
+        for (k, v, r) in [("t_r", c.t_r, l.r_range), ("t_h", c.t_h, l.h_range)] {
+            if !(r[0] <= v && v <= r[1]) {
+                return Err(ConfigError::new(
+                    format!("{key_prefix}.constant_scale.{k}"),
+                    format!("must lie inside limits.{}_range {r:?} (the constant-scale carrying pose)", &k[2..]),
+                ));
+            }
         }
         if !(l.h_range[0] <= g.t_h && g.t_h <= l.h_range[1]) {
             return Err(ConfigError::new(
@@ -329,7 +348,9 @@ impl FeedbackConfig {
 impl ConstantScaleConfig {
     pub fn validate(&self, p: &str) -> Result<(), ConfigError> {
         positive(format!("{p}.base_gain"), self.base_gain)?;
-        positive(format!("{p}.arm_scale"), self.arm_scale)
+        positive(format!("{p}.arm_scale"), self.arm_scale)?;
+        finite(format!("{p}.t_r"), self.t_r)?;
+        finite(format!("{p}.t_h"), self.t_h)
     }
 }
 
@@ -578,6 +599,9 @@ mod tests {
         let mut c = MappingConfig::default();
         c.constant_scale.arm_scale = -1.0;
         assert_err(&c, "mapping.constant_scale.arm_scale", &["positive"]);
+        let mut c = MappingConfig::default();
+        c.constant_scale.t_h = 0.9;
+        assert_err(&c, "mapping.constant_scale.t_h", &["h_range"]);
     }
 
     #[test]

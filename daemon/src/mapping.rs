@@ -176,10 +176,10 @@ impl ReferenceMap for Mapping {
 /// a larger range for the same robot motion:
 ///
 /// η = diag(ξ_v, ξ_ω)·base_gain·(x_m, y_m)
-/// Q_s = diag(ξ_θ, ξ_r, ξ_h)·arm_scale·Q_m + (T_θ1', T_r, T_h)
+/// Q_s = diag(ξ_θ, ξ_r, ξ_h)·arm_scale·Q_m + (T_θ1', T_r', T_h')
 ///
 /// with T_θ1' = mid(θs1 range) − arm_scale·mid(θm1 range) (the two range centres coincide) and
-/// T_r, T_h the same carrying pose as the asymmetric mapping. Same clamps.
+/// T_r', T_h' its own offsets (`constant_scale.t_r`, `t_h`, see there why). Same clamps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConstantScaleMapping {
     cfg: MappingConfig,
@@ -205,7 +205,7 @@ impl ConstantScaleMapping {
             map: Affine {
                 k_b: [c.base_gain; 2],
                 k_s: [k_theta1, c.arm_scale, c.arm_scale],
-                t_s: [t_theta1, cfg.gains.t_r, cfg.gains.t_h],
+                t_s: [t_theta1, c.t_r, c.t_h],
                 theta_s1_range,
             },
         })
@@ -383,16 +383,22 @@ mod tests {
         close(e[1], 0.8 * -0.05);
         let q = m.q_s(&some_xi(), [0.3, 0.15, 0.1]);
         close(q[0], 0.2 * 0.3 - 0.0245);
-        close(q[1], 0.5 * 0.15 + 0.1);
-        close(q[2], 0.9 * 0.1 + 0.2);
+        close(q[1], 0.5 * 0.15 + 0.23);
+        close(q[2], 0.9 * 0.1 + 0.04);
+        assert_eq!(m.t_s()[1..], [0.23, 0.04], "its own offsets (constant_scale.t_r, t_h)");
         assert_eq!(m.carrying_pose(), m.t_s());
     }
 
     #[test]
     fn constant_scale_covers_less_of_the_workspace() {
+        // the same stylus stroke moves the arm less on every axis
         let arm = manual_xi(false);
-        let full = [0.98, 0.2, 0.15];
-        let (a, c) = (asym().q_s(&arm, full), constant().q_s(&arm, full));
+        let (lo, hi) = ([-0.98, 0.15, -0.1], [0.98, 0.25, 0.15]);
+        let span = |m: &dyn ReferenceMap| {
+            let (a, b) = (m.q_s(&arm, lo), m.q_s(&arm, hi));
+            [(a[0] - b[0]).abs(), (a[1] - b[1]).abs(), (a[2] - b[2]).abs()]
+        };
+        let (a, c) = (span(&asym()), span(&constant()));
         for i in 0..3 {
             assert!(c[i] < a[i], "axis {i}: {c:?} vs {a:?}");
         }

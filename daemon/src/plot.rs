@@ -16,7 +16,7 @@ use crate::xi::xi;
 
 const SIZE: (u32, u32) = (720, 480);
 const SAMPLES: usize = 400;
-const COLORS: [RGBColor; 6] = [
+pub(crate) const COLORS: [RGBColor; 6] = [
     RGBColor(0x1f, 0x77, 0xb4),
     RGBColor(0xd6, 0x27, 0x28),
     RGBColor(0x2c, 0xa0, 0x2c),

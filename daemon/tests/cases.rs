@@ -234,19 +234,21 @@ fn constant_scale_and_asymmetric_mappings_use_their_gains() {
     for (case, asym) in [(Case::C1, false), (Case::S1, false), (Case::C3, true)] {
         let stack = stack(case);
         let (k_v, k_w, k_r, k_h) = if asym { (1.5, 1.0, 1.6, 1.5) } else { (1.0, 1.0, 1.0, 1.0) };
+        // T_s = (0.1, 0.2) asymmetric; the constant-scale mapping's own (t_r, t_h) = (0.23, 0.04)
+        let (t_r, t_h) = if asym { (0.1, 0.2) } else { (0.23, 0.04) };
         let mut sim = Sim::new(&stack);
         let nav = sim.settle(hand, FAR);
         close(nav.command.eta[0], k_v * 0.04, 1e-12, "v");
         close(nav.command.eta[1], k_w * -0.03, 1e-12, "ω");
         // navigation: the arm rests at the carrying pose T_s
-        close3(nav.command.q_s, [theta_s1(&stack, asym, 0.0), 0.1, 0.2], 1e-12, "carrying pose");
+        close3(nav.command.q_s, [theta_s1(&stack, asym, 0.0), t_r, t_h], 1e-12, "carrying pose");
         // manipulation: η = 0, Q_s = K_s·Q_m + T_s (the blend after the toggle is a jump in S1:
         // ξ jumps, and so does Q_s)
         let man = sim.click(hand, FAR, buttons::FIRST, 10);
         assert_eq!(man.command.eta, [0.0; 2], "{case:?}");
         close3(
             man.command.q_s,
-            [theta_s1(&stack, asym, 0.4), k_r * 0.15 + 0.1, k_h * 0.06 + 0.2],
+            [theta_s1(&stack, asym, 0.4), k_r * 0.15 + t_r, k_h * 0.06 + t_h],
             1e-12,
             &format!("{case:?} q_s"),
         );

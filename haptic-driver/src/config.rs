@@ -38,6 +38,8 @@ pub struct HapticConfig {
     pub omni: OmniParams,
     pub render: RenderParams,
     pub buttons: ButtonParams,
+    /// mock backend with `--operator`: the simulated operator's model
+    pub operator: crate::operator::OperatorParams,
 }
 
 impl Default for HapticConfig {
@@ -55,6 +57,7 @@ impl Default for HapticConfig {
             omni: OmniParams::default(),
             render: RenderParams::default(),
             buttons: ButtonParams::default(),
+            operator: crate::operator::OperatorParams::default(),
         }
     }
 }
@@ -75,7 +78,8 @@ impl HapticConfig {
         }
         self.omni.validate("haptic.omni")?;
         self.render.validate("haptic.render")?;
-        self.buttons.validate("haptic.buttons")
+        self.buttons.validate("haptic.buttons")?;
+        self.operator.validate("haptic.operator")
     }
 
     pub fn period_ns(&self) -> u64 {

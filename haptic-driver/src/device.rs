@@ -89,6 +89,7 @@ impl<S: StylusSource> HapticDevice for MockDevice<S> {
     fn write_force(&mut self, f: [f64; 3]) -> Result<(), DeviceError> {
         self.last_force = f;
         self.forces_written += 1;
+        self.source.feel(f);
         Ok(())
     }
 }

@@ -5,6 +5,7 @@
 pub mod buttons;
 pub mod eval;
 pub mod kinematics;
+pub mod operator;
 pub mod render;
 pub mod script;
 pub mod config;

@@ -35,6 +35,8 @@ pub struct ScriptRow {
 pub trait StylusSource {
     /// (joints θ1..θ6 in the paper's convention, rad; raw button word)
     fn sample(&mut self, t_s: f64) -> ([f64; 6], u32);
+    /// The force the device renders (stylus frame, N): a hand holding the stylus feels it.
+    fn feel(&mut self, _f: [f64; 3]) {}
 }
 
 /// Keyframes sampled by linear interpolation of the joints; buttons of the last row at or

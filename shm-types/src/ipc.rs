@@ -128,7 +128,7 @@ macro_rules! impl_sample {
         }
     )*};
 }
-impl_sample!(crate::StylusState, crate::ForceCommand, crate::RobotCommand, crate::RobotFeedback);
+impl_sample!(crate::StylusState, crate::ForceCommand, crate::RobotCommand, crate::RobotFeedback, crate::SimTruth);
 
 impl Sample for crate::HapticStats {
     fn seq(&self) -> u64 {

@@ -245,6 +245,60 @@ pub struct RobotFeedback {
     pub odom: [f64; 3],
 }
 
+/// Simulator ground-truth flags ([`SimTruth::flags`]).
+pub mod truth_flags {
+    /// the gripper holds the current task step's object
+    pub const HOLDING: u32 = 1 << 0;
+    /// every task step is done
+    pub const COMPLETED: u32 = 1 << 1;
+    /// the base touches a wall or obstacle now
+    pub const IN_CONTACT: u32 = 1 << 2;
+    pub const ALL: u32 = (1 << 3) - 1;
+}
+
+/// robot-proxy (simulator backend only) → the simulated operator and the task monitor, at the
+/// proxy rate: what a person watching the robot through a camera could see, exactly (no sensor
+/// noise), in world coordinates. A real robot has no such channel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("teleop_SimTruth_v1")]
+pub struct SimTruth {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// [`truth_flags`] bits
+    pub flags: u32,
+    /// current task step (index); equals `steps` once the task is done
+    pub stage: u32,
+    /// number of task steps in the world
+    pub steps: u32,
+    /// [`Mode`] of the last robot command applied
+    pub command_mode: u32,
+    /// how many of `route` are set
+    pub route_len: u32,
+    pub _reserved: u32,
+    /// simulated time since the simulator started, s
+    pub t_sim: f64,
+    /// base pose in the world (x m, y m, yaw rad)
+    pub pose: [f64; 3],
+    /// fingertip in the world, m
+    pub ee: [f64; 3],
+    /// where the fingertip must go for the current step (world, m): the object's centre until
+    /// it is held, then the fingertip position that sets it down on its place; `ee` when done
+    pub target: [f64; 3],
+    /// the current step's spot on the floor (world x, y, m): the object, then its place
+    pub goal_xy: [f64; 2],
+    /// true distance from the base footprint to the nearest wall or obstacle, m
+    pub clearance: f64,
+    /// base contacts with walls or obstacles so far
+    pub collisions: u64,
+    /// finger opening, m
+    pub gripper: f64,
+    /// ξ of the last robot command applied
+    pub xi: Xi,
+    /// the current leg's via points (world x, y, m), as the task describes the way
+    pub route: [[f64; 2]; SimTruth::MAX_ROUTE],
+}
+
 /// haptic-driver → anyone, once a second: the loop's health.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -282,6 +336,7 @@ mod layout_tests {
         assert_eq!((size_of::<RobotCommand>(), align_of::<RobotCommand>()), (160, 8));
         assert_eq!((size_of::<RobotFeedback>(), align_of::<RobotFeedback>()), (200, 8));
         assert_eq!((size_of::<HapticStats>(), align_of::<HapticStats>()), (112, 8));
+        assert_eq!((size_of::<SimTruth>(), align_of::<SimTruth>()), (264, 8));
     }
 
     #[test]
@@ -296,6 +351,7 @@ mod layout_tests {
             (off!(ForceCommand, seq), off!(ForceCommand, stamp_ns), off!(ForceCommand, status)),
             (off!(RobotCommand, seq), off!(RobotCommand, stamp_ns), off!(RobotCommand, status)),
             (off!(RobotFeedback, seq), off!(RobotFeedback, stamp_ns), off!(RobotFeedback, status)),
+            (off!(SimTruth, seq), off!(SimTruth, stamp_ns), off!(SimTruth, flags)),
         ] {
             assert_eq!((seq, stamp, status), (0, 8, 16));
         }

@@ -35,6 +35,10 @@ impl ServiceNames {
     pub fn haptic_stats(&self) -> String {
         self.name("haptic_stats")
     }
+    /// [`crate::SimTruth`], latest value (simulator backend only)
+    pub fn sim_truth(&self) -> String {
+        self.name("sim/truth")
+    }
     /// The iceoryx2 file prefix for this stack, so its shared-memory files and node
     /// directories never mix with another stack's.
     pub fn file_prefix(&self) -> String {

@@ -157,6 +157,36 @@ impl RobotFeedback {
     }
 }
 
+impl SimTruth {
+    /// Worlds are rooms, not continents: anything beyond this is garbage.
+    pub const MAX_COORD: f64 = 1.0e4;
+    pub const MAX_ROUTE: usize = 4;
+    pub fn validate(&self) -> Result<(), Invalid> {
+        if self.flags & !truth_flags::ALL != 0 {
+            return Err(Invalid::UnknownStatus(self.flags));
+        }
+        if self.command_mode > Mode::Blended as u32 {
+            return Err(Invalid::UnknownStatus(self.command_mode));
+        }
+        if self.stage > self.steps {
+            return Err(Invalid::OutOfRange("stage"));
+        }
+        if self.route_len as usize > Self::MAX_ROUTE {
+            return Err(Invalid::OutOfRange("route_len"));
+        }
+        check("route", self.route.as_flattened(), Self::MAX_COORD)?;
+        check_range("t_sim", self.t_sim, 0.0, 1.0e9)?;
+        check("pose.xy", &self.pose[..2], Self::MAX_COORD)?;
+        check("pose.yaw", &self.pose[2..], 1.0e3)?;
+        check("ee", &self.ee, Self::MAX_COORD)?;
+        check("target", &self.target, Self::MAX_COORD)?;
+        check("goal_xy", &self.goal_xy, Self::MAX_COORD)?;
+        check_range("clearance", self.clearance, 0.0, Self::MAX_COORD)?;
+        check_range("gripper", self.gripper, 0.0, RobotCommand::MAX_GRIPPER)?;
+        self.xi.validate()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -189,6 +219,13 @@ mod tests {
         assert_eq!(x.validate(), Err(Invalid::OutOfRange("xi.xi_h")));
         let r = RobotFeedback { status: 1 << 20, ..Default::default() };
         assert_eq!(r.validate(), Err(Invalid::UnknownStatus(1 << 20)));
+        assert_eq!(SimTruth::default().validate(), Ok(()));
+        let t = SimTruth { stage: 2, steps: 1, ..Default::default() };
+        assert_eq!(t.validate(), Err(Invalid::OutOfRange("stage")));
+        let t = SimTruth { ee: [0.0, f64::NAN, 0.0], ..Default::default() };
+        assert_eq!(t.validate(), Err(Invalid::NonFinite("ee")));
+        let t = SimTruth { flags: 8, ..Default::default() };
+        assert_eq!(t.validate(), Err(Invalid::UnknownStatus(8)));
     }
 
     #[test]

@@ -229,6 +229,9 @@ fn sigterm_of_each_process_stops_cleanly_and_leaves_nothing_stale() {
     for victim in ["teleopd", "haptic-driver", "robot-proxy"] {
         let mut s = setup("term");
         assert!(wait_driving(&s.stack.prefix, Duration::from_secs(8)).is_some(), "the base never drove");
+        // η is still rising (the script eases in): let the proxy's 100 Hz ticks apply it, so
+        // its record shows driving before the signal
+        std::thread::sleep(Duration::from_millis(200));
         let t_term = shm_types::now_ns();
         let st = {
             let p = s.stack.proc(victim);

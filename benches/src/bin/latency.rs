@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! teleop-latency [--seconds N] [--json FILE] [--rate-hz 1000] [--phases stack,raw,ros1,robot-sim,robot-ros1,jitter]
+//! teleop-latency --median-of RUN.json... [--json MEDIANS.json] [--markdown MEDIANS.md]
 //! ```
 //!
 //! It starts everything it measures itself: the stack's binaries (beside this executable), an
@@ -43,7 +44,9 @@ struct Cli {
     /// then roslibrust's, ros1_rospy_us rospy's)
     #[arg(long, default_value = "both")]
     ros1_peer: String,
-    /// phases to run, comma-separated: stack, raw, ros1, robot-sim, robot-ros1, jitter
+    /// phases to run, comma-separated: stack, raw, ros1, robot-sim, robot-ros1, jitter (the
+    /// whole stack at 1 kHz: haptic period jitter, cyclictest, and each process's CPU share and
+    /// peak RSS)
     #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter")]
     phases: Vec<String>,
     /// discarded start of each round-trip phase, s
@@ -52,6 +55,13 @@ struct Cli {
     /// keep the work directory (child logs, stats files)
     #[arg(long)]
     keep: bool,
+    /// measure nothing: the medians over these runs' `--json` files (written to `--json`,
+    /// as markdown to `--markdown` and stdout)
+    #[arg(long, num_args = 1.., value_name = "RUN_JSON")]
+    median_of: Vec<PathBuf>,
+    /// with --median-of: write the markdown report here too
+    #[arg(long, requires = "median_of")]
+    markdown: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -77,12 +87,32 @@ fn main() {
     let r = match &cli.peer {
         Some(Peer::EchoIox { prefix, deadline_ms }) => iox::echo(prefix, Duration::from_secs_f64(deadline_ms / 1e3)),
         Some(Peer::EchoRos1 { master }) => ros::echo(master),
+        None if !cli.median_of.is_empty() => median_of(&cli),
         None => harness(&cli),
     };
     if let Err(e) = r {
         eprintln!("teleop-latency: {e:#}");
         std::process::exit(1);
     }
+}
+
+fn median_of(cli: &Cli) -> Result<()> {
+    let mut runs = Vec::new();
+    for f in &cli.median_of {
+        let text = std::fs::read_to_string(f).with_context(|| format!("read {}", f.display()))?;
+        runs.push(serde_json::from_str::<Value>(&text).with_context(|| format!("{} is not JSON", f.display()))?);
+    }
+    let files: Vec<String> = cli.median_of.iter().map(|f| f.display().to_string()).collect();
+    let m = teleop_benches::median::medians(&runs, &files);
+    let md = teleop_benches::median::markdown(&m);
+    print!("{md}");
+    if let Some(p) = &cli.json {
+        std::fs::write(p, serde_json::to_string_pretty(&m)?).with_context(|| format!("write {}", p.display()))?;
+    }
+    if let Some(p) = &cli.markdown {
+        std::fs::write(p, &md).with_context(|| format!("write {}", p.display()))?;
+    }
+    Ok(())
 }
 
 /// One round-trip measurement in both modes.

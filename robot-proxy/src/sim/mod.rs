@@ -19,7 +19,7 @@ use grasp::{HandModel, Objects};
 use laser::{nearest_obstacle, Laser, LaserGeometry, URG_BEAMS};
 use serde::{Deserialize, Serialize};
 use shm_types::ConfigError;
-use world::{point_box_distance, World};
+use world::{point_box_distance, Route, World};
 
 /// Capacity of the latency queue (commands in flight).
 pub const COMMAND_QUEUE: usize = 1024;
@@ -514,6 +514,47 @@ impl Simulator {
 
     pub fn time(&self) -> f64 {
         self.t
+    }
+
+    /// What a camera-watching operator could know of the task right now (see
+    /// [`shm_types::SimTruth`]); the caller numbers and stamps it and adds the command's ξ and
+    /// mode. The route is the current leg's: to the object until it is held, then to its place.
+    pub fn truth(&self) -> shm_types::SimTruth {
+        use shm_types::truth_flags as f;
+        let o = &self.last;
+        let mut flags = 0;
+        if o.events.holding.is_some() {
+            flags |= f::HOLDING;
+        }
+        if o.events.task_completed {
+            flags |= f::COMPLETED;
+        }
+        if o.events.in_contact {
+            flags |= f::IN_CONTACT;
+        }
+        let step = self.world.task.get(self.stage);
+        let holding_step_object = matches!((step, self.objects.held), (Some(s), Some(h)) if h.object == s.object);
+        let route = match step {
+            Some(s) if holding_step_object => s.place_route,
+            Some(s) => s.pick_route,
+            None => Route::default(),
+        };
+        shm_types::SimTruth {
+            flags,
+            stage: self.stage as u32,
+            steps: self.world.task.len() as u32,
+            t_sim: self.t,
+            pose: o.pose,
+            ee: o.ee,
+            target: self.target().unwrap_or(o.ee),
+            goal_xy: self.target_xy().unwrap_or([o.pose[0], o.pose[1]]),
+            clearance: self.world.footprint_clearance(self.base.pose, self.base.half),
+            collisions: o.events.collisions,
+            gripper: o.gripper,
+            route_len: route.len as u32,
+            route: route.points,
+            ..Default::default()
+        }
     }
 
     /// Current centre of object `i` (world).

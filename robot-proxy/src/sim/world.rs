@@ -93,12 +93,34 @@ pub struct Place {
     pub surface: f64,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskStep {
     /// index into `objects`
     pub object: usize,
     /// index into `places`
     pub place: usize,
+    /// `pick_route`: floor points (world x, y) the operator steers through before the final
+    /// approach to the object; `place_route` likewise to the place
+    pub pick_route: Route,
+    pub place_route: Route,
+}
+
+/// Most via points a route may have (they travel in a fixed-layout sample).
+pub const MAX_ROUTE: usize = shm_types::SimTruth::MAX_ROUTE;
+
+/// A route as an operator would plan it from the camera view and the room layout: up to
+/// [`MAX_ROUTE`] via points on the floor, driven through in order. Part of the task's
+/// description, not of the robot: the simulator only hands it to the simulated operator.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Route {
+    pub points: [[f64; 2]; MAX_ROUTE],
+    pub len: usize,
+}
+
+impl Route {
+    pub fn as_slice(&self) -> &[[f64; 2]] {
+        &self.points[..self.len]
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -171,9 +193,13 @@ fn name(t: &Table, path: &str) -> Result<String, ConfigError> {
 }
 
 fn points(t: &Table, path: &str, min: usize) -> Result<Vec<[f64; 2]>, ConfigError> {
-    let key = join(path, "points");
+    points_at(t, path, "points", min)
+}
+
+fn points_at(t: &Table, path: &str, name: &str, min: usize) -> Result<Vec<[f64; 2]>, ConfigError> {
+    let key = join(path, name);
     let bad = || err(key.clone(), format!("must be an array of ≥ {min} [x, y] pairs of finite numbers"));
-    let arr = t.get("points").ok_or_else(|| err(key.clone(), "missing"))?.as_array().ok_or_else(bad)?;
+    let arr = t.get(name).ok_or_else(|| err(key.clone(), "missing"))?.as_array().ok_or_else(bad)?;
     if arr.len() < min {
         return Err(bad());
     }
@@ -273,7 +299,20 @@ impl World {
             return Err(err("task", "missing: give at least one [[task]] with `pick` and `place`"));
         }
         for (t, path) in steps {
-            check_keys(t, &path, &["pick", "place"])?;
+            check_keys(t, &path, &["pick", "place", "pick_route", "place_route"])?;
+            let route = |key: &str| -> Result<Route, ConfigError> {
+                if !t.contains_key(key) {
+                    return Ok(Route::default());
+                }
+                let pts = points_at(t, &path, key, 0)?;
+                if pts.len() > MAX_ROUTE {
+                    return Err(err(join(&path, key), format!("at most {MAX_ROUTE} via points (got {})", pts.len())));
+                }
+                let mut r = Route { len: pts.len(), ..Route::default() };
+                r.points[..pts.len()].copy_from_slice(&pts);
+                Ok(r)
+            };
+            let (pick_route, place_route) = (route("pick_route")?, route("place_route")?);
             let want = |key: &str| {
                 t.get(key).and_then(Value::as_str).ok_or_else(|| err(join(&path, key), "missing (a name)"))
             };
@@ -282,7 +321,7 @@ impl World {
             let object = world.objects.iter().position(|o| o.name == pick).ok_or_else(|| unknown("pick", pick))?;
             let target = want("place")?;
             let place = world.places.iter().position(|p| p.name == target).ok_or_else(|| unknown("place", target))?;
-            world.task.push(TaskStep { object, place });
+            world.task.push(TaskStep { object, place, pick_route, place_route });
         }
         Ok(world)
     }
@@ -349,6 +388,34 @@ impl World {
             Shape::Polygon { points } => point_in_polygon([pose[0], pose[1]], points),
             Shape::Circle { .. } => false,
         })
+    }
+
+    /// Distance from a footprint (as in [`World::footprint_collides`]) to the nearest wall or
+    /// obstacle, m; 0 when they touch. Between a segment and a box that do not meet, the
+    /// distance is reached at an end point of one of them, so the end points and the corners
+    /// are enough.
+    pub fn footprint_clearance(&self, pose: [f64; 3], half: [f64; 2]) -> f64 {
+        if self.footprint_collides(pose, half) {
+            return 0.0;
+        }
+        let (s, c) = pose[2].sin_cos();
+        let local = |p: [f64; 2]| {
+            let (dx, dy) = (p[0] - pose[0], p[1] - pose[1]);
+            [c * dx + s * dy, -s * dx + c * dy]
+        };
+        let corners = [[half[0], half[1]], [-half[0], half[1]], [-half[0], -half[1]], [half[0], -half[1]]];
+        let mut best = f64::INFINITY;
+        for seg in self.segments() {
+            let (a, b) = (local(seg.a), local(seg.b));
+            best = best.min(point_box_distance(a, half)).min(point_box_distance(b, half));
+            for k in corners {
+                best = best.min(point_segment_distance(k, a, b));
+            }
+        }
+        for (ctr, r) in self.circles() {
+            best = best.min((point_box_distance(local(ctr), half) - r).max(0.0));
+        }
+        best
     }
 
     /// The highest supporting surface under (x, y) not above `z_max`: an obstacle's top or the
@@ -433,6 +500,13 @@ fn segment_hits_box(p0: [f64; 2], p1: [f64; 2], h: [f64; 2]) -> bool {
     true
 }
 
+fn point_segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let l2 = e[0] * e[0] + e[1] * e[1];
+    let t = if l2 > 0.0 { (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (p[0] - a[0] - t * e[0]).hypot(p[1] - a[1] - t * e[1])
+}
+
 /// Distance from `p` to the box |x| ≤ h0, |y| ≤ h1 (0 inside).
 pub fn point_box_distance(p: [f64; 2], h: [f64; 2]) -> f64 {
     let dx = (p[0].abs() - h[0]).max(0.0);
@@ -498,7 +572,7 @@ mod tests {
         // the cube stands on the 0.2 m table: top = 0.2 + 0.03
         assert!((w.objects[0].top - 0.23).abs() < 1e-12 && w.objects[0].mass == DEFAULT_OBJECT_MASS);
         assert_eq!((w.places[0].surface, w.places[1].surface), (0.2, 0.0));
-        assert_eq!(w.task, vec![TaskStep { object: 0, place: 1 }]);
+        assert_eq!(w.task, vec![TaskStep { object: 0, place: 1, pick_route: Route::default(), place_route: Route::default() }]);
     }
 
     #[test]
@@ -602,5 +676,35 @@ mod tests {
         assert_eq!(w.surface_below(0.5, 1.5, 0.1), 0.0);
         assert_eq!(point_box_distance([1.0, 0.0], half), 1.0 - 0.29);
         assert!((point_box_distance([0.59, 0.59], half) - 0.3_f64.hypot(0.4)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn clearance_is_the_true_gap() {
+        let w = World::from_toml_str(SMALL).unwrap();
+        let half = [0.29, 0.19];
+        // wall x = 2: 2 − 0.79; table edge y = 1: 1 − 0.19; circle at x = −1, r = 0.5: the back
+        // face at 0.21 is 1.21 from its centre → 0.71, the nearest
+        let c = w.footprint_clearance([0.5, 0.0, 0.0], half);
+        assert!((c - 0.71).abs() < 1e-12, "{c}");
+        let c = w.footprint_clearance([1.5, -2.0, 0.0], half);
+        assert!((c - (2.0 - 1.79)).abs() < 1e-12, "{c}");
+        let c = w.footprint_clearance([0.3, -0.4, 0.0], half);
+        let circle = point_box_distance([-1.3, 0.4], half) - 0.5;
+        assert!((c - circle.min(2.0 - 0.59)).abs() < 1e-12, "{c} vs {circle}");
+        assert_eq!(w.footprint_clearance([1.75, 0.0, 0.0], half), 0.0);
+    }
+
+    #[test]
+    fn task_routes_parse_and_are_bounded() {
+        let text = SMALL.replace("[[task]]", "[[task]]\npick_route = [[0.5, 0.5]]\nplace_route = []");
+        let w = World::from_toml_str(&text).unwrap();
+        assert_eq!(w.task[0].pick_route.as_slice(), &[[0.5, 0.5]]);
+        assert!(w.task[0].place_route.as_slice().is_empty());
+        let text = SMALL.replace("[[task]]", "[[task]]\npick_route = [[0,0],[1,0],[1,1],[0,1],[0,0]]");
+        let e = World::from_toml_str(&text).unwrap_err();
+        assert_eq!(e.key, "task[0].pick_route");
+        assert!(e.reason.contains("at most 4"), "{}", e.reason);
+        let text = SMALL.replace("[[task]]", "[[task]]\nplace_route = [[0, \"a\"]]");
+        assert_eq!(World::from_toml_str(&text).unwrap_err().key, "task[0].place_route");
     }
 }

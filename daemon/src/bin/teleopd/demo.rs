@@ -5,7 +5,8 @@ use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
 use shm_types::ipc::{Inbox, Ipc};
 use shm_types::process::{self, exit};
-use shm_types::{ForceCommand, HapticStats, RobotCommand, RobotFeedback, StylusState};
+use daemon::task::TaskMonitor;
+use shm_types::{ForceCommand, HapticStats, RobotCommand, RobotFeedback, SimTruth, StylusState};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
@@ -19,8 +20,9 @@ pub struct DemoArgs {
     pub haptic_args: Vec<String>,
     pub mapping_args: Vec<String>,
     pub robot_args: Vec<String>,
-    /// stop early when this returns true (the task finished)
     pub prefix: Option<String>,
+    /// the robot is the simulator: score the task and stop when it is done
+    pub task: bool,
 }
 
 struct Proc {
@@ -73,6 +75,9 @@ fn exit_code(st: std::process::ExitStatus) -> i32 {
     st.code().unwrap_or_else(|| 128 + st.signal().unwrap_or(0))
 }
 
+/// The newest sample seen on each channel.
+type LastSeen = (Option<StylusState>, Option<ForceCommand>, Option<RobotCommand>, Option<RobotFeedback>, Option<HapticStats>);
+
 /// Listens in on the stack's four channels for the status line.
 struct Watch {
     stylus: Inbox<StylusState>,
@@ -80,7 +85,11 @@ struct Watch {
     cmd: Inbox<RobotCommand>,
     fb: Inbox<RobotFeedback>,
     stats: Inbox<HapticStats>,
-    last: (Option<StylusState>, Option<ForceCommand>, Option<RobotCommand>, Option<RobotFeedback>, Option<HapticStats>),
+    truth: Inbox<SimTruth>,
+    last_truth: Option<SimTruth>,
+    /// the task's score, from the run's clock start on
+    monitor: Option<(Instant, TaskMonitor)>,
+    last: LastSeen,
     _ipc: Ipc,
 }
 
@@ -94,6 +103,9 @@ impl Watch {
             cmd: Inbox::new(ipc.subscriber(&n.robot_command())?),
             fb: Inbox::new(ipc.subscriber(&n.robot_feedback())?),
             stats: Inbox::new(ipc.subscriber(&n.haptic_stats())?),
+            truth: Inbox::new(ipc.subscriber(&n.sim_truth())?),
+            last_truth: None,
+            monitor: None,
             last: (None, None, None, None, None),
             _ipc: ipc,
         })
@@ -105,7 +117,16 @@ impl Watch {
             self.last.0 = Some(v);
         }
         if let Some(v) = self.force.poll(now) {
+            if let Some((_, m)) = self.monitor.as_mut() {
+                m.on_force(&v);
+            }
             self.last.1 = Some(v);
+        }
+        if let Some(v) = self.truth.poll(now) {
+            if let Some((t0, m)) = self.monitor.as_mut() {
+                m.on_truth(t0.elapsed().as_secs_f64(), &v);
+            }
+            self.last_truth = Some(v);
         }
         if let Some(v) = self.cmd.poll(now) {
             self.last.2 = Some(v);
@@ -139,6 +160,10 @@ impl Watch {
         }
         if let Some(fb) = &self.last.3 {
             s += &format!(" | d {:.2} m odom ({:+.2}, {:+.2})", fb.d, fb.odom[0], fb.odom[1]);
+        }
+        if let Some(t) = &self.last_truth {
+            let holding = t.flags & shm_types::truth_flags::HOLDING != 0;
+            s += &format!(" | task step {}/{}{}", t.stage, t.steps, if holding { " holding" } else { "" });
         }
         s
     }
@@ -194,10 +219,20 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         }
     }
     let t0 = Instant::now();
+    if args.task {
+        watch.monitor = Some((t0, TaskMonitor::new(0.0)));
+    }
     tracing::info!(startup_s = t_spawn.elapsed().as_secs_f64(), "stack up, running for {} s", args.seconds);
+    let mut task_done = false;
     while failed_early.is_none() && t0.elapsed().as_secs_f64() < args.seconds && !process::stop_requested() {
-        std::thread::sleep(Duration::from_millis(20));
+        // 200 Hz: the task score sees every fifth force command and every truth sample
+        std::thread::sleep(Duration::from_millis(5));
         watch.poll();
+        if watch.monitor.as_ref().is_some_and(|(_, m)| m.completed()) {
+            task_done = true;
+            tracing::info!(t_task_s = t0.elapsed().as_secs_f64(), "task completed; stopping the stack");
+            break;
+        }
         for p in procs.iter_mut() {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.exit = Some(exit_code(st));
@@ -230,6 +265,10 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     if let Some(name) = failed_early {
         tracing::error!("{name} exited early; stopping the stack");
     }
+    if args.task && !task_done {
+        tracing::warn!("the task did not complete within {} s", args.seconds);
+    }
+    let task = watch.monitor.as_ref().map(|(_, m)| m.summary());
     drop(watch);
     for p in procs.iter_mut().filter(|p| p.exit.is_none()) {
         p.rss_end_kib = proc_status_kib(p.child.id(), "VmRSS:");
@@ -238,7 +277,10 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     let stopped_cleanly = stop_all(&mut procs);
     let leftovers = leftover_nodes(&prefix);
 
-    let summary = summarise(elapsed, &procs, stopped_cleanly && failed_early.is_none() && leftovers == 0);
+    let mut summary = summarise(elapsed, &procs, stopped_cleanly && failed_early.is_none() && leftovers == 0);
+    if let Some(t) = task {
+        summary["task"] = t.to_json();
+    }
     if let Some(path) = &args.summary_json {
         std::fs::write(path, serde_json::to_string_pretty(&summary)? + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -359,6 +401,13 @@ fn print_summary(s: &Value) {
                 v["published"], v["received"], v["rejected"]
             );
         }
+    }
+    let t = &s["task"];
+    if !t.is_null() {
+        eprintln!(
+            "  task            completed {}, T_task {} s, {} mode switches, {} collisions, min clearance {} m, peak |F_e| {} N",
+            t["completed"], t["t_task_s"], t["mode_switches"], t["collisions"], t["min_obstacle_distance_m"], t["peak_force_n"]
+        );
     }
     let h = &s["haptic_loop"];
     if !h.is_null() {

@@ -8,6 +8,8 @@
 mod demo;
 mod recorder;
 mod run;
+mod study;
+mod task_report;
 
 use clap::{Parser, Subcommand, ValueEnum};
 use daemon::cases::{Case, CaseConfig};
@@ -67,9 +69,14 @@ enum Cmd {
         /// have the mapping process record every tick as CSV to this file
         #[arg(long)]
         record: Option<PathBuf>,
-        /// stop after this many seconds
-        #[arg(long, default_value_t = 20.0)]
+        /// stop after this many seconds (on the simulator the run stops earlier, when the task
+        /// is done)
+        #[arg(long, default_value_t = 600.0)]
         seconds: f64,
+        /// who holds the stylus: the simulated operator on the mock device (default with the
+        /// simulator), or the device the configuration names (a person; default with ros1)
+        #[arg(long, value_enum)]
+        stylus: Option<StylusArg>,
         /// write a JSON summary here
         #[arg(long)]
         summary_json: Option<PathBuf>,
@@ -82,6 +89,30 @@ enum Cmd {
         /// simulator world file (default: robot.sim.world, the built-in default world)
         #[arg(long)]
         world: Option<PathBuf>,
+    },
+    /// Record a user-study session (NASA-TLX ratings after each trial), or `study report` on one.
+    Study(study::StudyArgs),
+    /// Run every case on every world (the paper's task) and write a Markdown table of the task
+    /// figures beside the paper's Table 3.
+    TaskReport {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// world files (default: config/worlds/{default,narrow,far}.toml)
+        #[arg(long, value_delimiter = ',')]
+        worlds: Vec<PathBuf>,
+        /// cases (default: all seven names; S1 = C1 and S2 = C5 run once each, as S1 and S2)
+        #[arg(long, value_delimiter = ',', value_parser = parse_case)]
+        cases: Vec<Case>,
+        /// the real processes through `teleopd demo` (minutes per run) instead of the lockstep
+        /// loop on simulated time (about a second per run)
+        #[arg(long)]
+        real: bool,
+        /// per-run bound, s
+        #[arg(long, default_value_t = 600.0)]
+        seconds: f64,
+        /// write the Markdown here (it is also printed)
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Draw SVG figures.
     Plot {
@@ -133,6 +164,12 @@ fn case_label(c: &CaseConfig) -> &'static str {
         Case::C5 => Case::S2.name(),
         other => other.name(),
     }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum StylusArg {
+    Operator,
+    Device,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -200,22 +237,49 @@ fn main() {
                 Err(c) => c,
             }
         }
-        Cmd::Demo { common, case, record, seconds, summary_json, robot, ros_master, world } => match load_case(&common, case) {
-            Ok(_) => demo::run(demo::DemoArgs {
-                config: common.config.clone(),
-                seconds,
-                summary_json,
-                haptic_args: vec!["--allow-non-rt".into()],
-                mapping_args: demo_mapping_args(case, record.as_deref()),
-                robot_args: demo_robot_args(robot, ros_master, world),
-                prefix: common.prefix.clone(),
-            })
-            .unwrap_or_else(|e| {
-                eprintln!("teleopd demo: {e:#}");
-                exit::INTERNAL
-            }),
+        Cmd::Demo { common, case, record, seconds, stylus, summary_json, robot, ros_master, world } => match load_case(&common, case) {
+            Ok((cfg, _)) => {
+                let sim = matches!(robot, RobotArg::Sim);
+                let operator = stylus.unwrap_or(if sim { StylusArg::Operator } else { StylusArg::Device }) == StylusArg::Operator;
+                if operator && !sim {
+                    eprintln!("teleopd demo: the simulated operator needs the simulator (it watches the simulator's ground truth); use --stylus device with --robot ros1");
+                    std::process::exit(exit::CONFIG);
+                }
+                let mut haptic_args = vec!["--allow-non-rt".to_string()];
+                if operator {
+                    let switching = match cfg.mapping.case.switching {
+                        daemon::cases::Switching::Manual => "manual",
+                        daemon::cases::Switching::Automatic => "automatic",
+                    };
+                    haptic_args.extend(["--device".into(), "mock".into(), "--operator".into(), switching.into()]);
+                }
+                demo::run(demo::DemoArgs {
+                    config: common.config.clone(),
+                    seconds,
+                    summary_json,
+                    haptic_args,
+                    mapping_args: demo_mapping_args(case, record.as_deref()),
+                    robot_args: demo_robot_args(robot, ros_master, world),
+                    prefix: common.prefix.clone(),
+                    task: sim,
+                })
+                .unwrap_or_else(|e| {
+                    eprintln!("teleopd demo: {e:#}");
+                    exit::INTERNAL
+                })
+            }
             Err(c) => c,
         },
+        Cmd::Study(args) => study::run(args).unwrap_or_else(|e| {
+            eprintln!("teleopd study: {e:#}");
+            1
+        }),
+        Cmd::TaskReport { config, worlds, cases, real, seconds, out } => {
+            task_report::run(task_report::Args { config, worlds, cases, real, seconds, out }).unwrap_or_else(|e| {
+                eprintln!("teleopd task-report: {e:#}");
+                1
+            })
+        }
         Cmd::Plot { what } => plot(what),
         Cmd::Eval { what, config } => {
             let common = Common { config, prefix: None };

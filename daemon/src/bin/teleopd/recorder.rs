@@ -3,8 +3,17 @@
 //! `try_send` never waits — a full queue drops and counts). This thread writes the `--record`
 //! CSV, keeps the flight recorder's ring, dumps it when an input goes stale, the mapper faults
 //! or SIGUSR1 asks, and does the logging the loop must not do itself.
+//!
+//! Batched: the thread never blocks on the channels, it sleeps [`POLL`] and drains what came.
+//! A `try_send` that finds no receiver waiting wakes nobody (one atomic load), so the loop makes
+//! no system call for the recorder, and this thread wakes 100 times a second instead of once
+//! per row. (There is no "wake early when N rows are queued": that would need the very
+//! notification this avoids, and the row queue holds 16 s, 1600 polls.) Each row carries its
+//! number and each event the number of rows handed over before it, so the rows and events of
+//! a batch are taken in the loop's order: a dump ends at its event's tick, whatever else was
+//! queued behind it.
 
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
 use daemon::record::{comment_line, FlightRecorder, Row, HEADER};
 use shm_types::{Invalid, MapperStatus};
 use std::collections::HashMap;
@@ -24,6 +33,8 @@ const EVENT_QUEUE: usize = 1024;
 pub const ROWS_PER_SECOND: f64 = 1000.0;
 /// Longest flight recording accepted, s (≈ 86 MB of ring at 300 s).
 pub const MAX_FLIGHT_SECONDS: f64 = 300.0;
+/// How often the recorder thread wakes and drains the queues.
+pub const POLL: Duration = Duration::from_millis(10);
 
 /// What the loop reports besides rows.
 #[derive(Debug, Clone, Copy)]
@@ -44,25 +55,32 @@ pub struct Settings {
     pub case: String,
 }
 
-/// The loop's handle: never blocks, never allocates.
+/// The loop's handle: never blocks, never allocates, never wakes the recorder thread.
 pub struct RecorderTx {
-    rows: Sender<Row>,
-    events: Sender<Event>,
+    /// (the row's number, the row)
+    rows: Sender<(u64, Row)>,
+    /// (rows handed over before the event, the event)
+    events: Sender<(u64, Event)>,
+    /// rows handed over so far, dropped ones included: the next row's number
+    rows_sent: u64,
     rows_dropped: Arc<AtomicU64>,
     pub events_dropped: u64,
 }
 
 impl RecorderTx {
     #[inline]
-    pub fn row(&self, r: Row) {
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.rows.try_send(r) {
+    pub fn row(&mut self, r: Row) {
+        let n = self.rows_sent;
+        self.rows_sent += 1;
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.rows.try_send((n, r)) {
             self.rows_dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
 
+    /// An event after every row handed over so far (the tick's own row included).
     #[inline]
     pub fn event(&mut self, e: Event) {
-        if self.events.try_send(e).is_err() {
+        if self.events.try_send((self.rows_sent, e)).is_err() {
             self.events_dropped += 1;
         }
     }
@@ -90,59 +108,64 @@ struct Recorder {
     last_dump: HashMap<&'static str, Instant>,
     last_flush: Instant,
     sd: shm_types::notify::Notifier,
+    /// a row taken off the queue that belongs after `next_event`
+    pending_row: Option<(u64, Row)>,
+    /// the oldest event not yet handled, with the number of rows before it
+    next_event: Option<(u64, Event)>,
 }
 
 /// Opens the `--record` file (an error here is a start-up error) and starts the thread.
 pub fn spawn(s: Settings) -> anyhow::Result<(RecorderTx, JoinHandle<Summary>)> {
-    let csv = match &s.record {
-        Some(p) => {
-            let f = File::create(p).map_err(|e| anyhow::anyhow!("--record {}: {e}", p.display()))?;
-            let mut w = BufWriter::with_capacity(1 << 20, f);
-            writeln!(w, "{}\n{HEADER}", comment_line("case", &s.case))?;
-            Some(w)
-        }
-        None => None,
-    };
-    let (rows_tx, rows_rx) = crossbeam_channel::bounded(ROW_QUEUE);
+    let rec = Recorder::new(s)?;
+    let (tx, rows, events) = channels(ROW_QUEUE);
+    let dropped = tx.rows_dropped.clone();
+    let h = std::thread::Builder::new().name("teleopd-recorder".into()).spawn(move || rec.run(rows, events, dropped))?;
+    Ok((tx, h))
+}
+
+type Queues = (RecorderTx, Receiver<(u64, Row)>, Receiver<(u64, Event)>);
+
+fn channels(row_queue: usize) -> Queues {
+    let (rows_tx, rows_rx) = crossbeam_channel::bounded(row_queue);
     let (ev_tx, ev_rx) = crossbeam_channel::bounded(EVENT_QUEUE);
-    let rows_dropped = Arc::new(AtomicU64::new(0));
-    let dropped = rows_dropped.clone();
-    let ring = (s.flight_rows > 0).then(|| FlightRecorder::new(s.flight_rows));
-    let rec = Recorder {
-        s,
-        csv,
-        ring,
-        line: String::with_capacity(512),
-        summary: Summary::default(),
-        last_dump: HashMap::new(),
-        last_flush: Instant::now(),
-        sd: shm_types::notify::Notifier::from_env(),
-    };
-    let h = std::thread::Builder::new().name("teleopd-recorder".into()).spawn(move || rec.run(rows_rx, ev_rx, dropped))?;
-    Ok((RecorderTx { rows: rows_tx, events: ev_tx, rows_dropped, events_dropped: 0 }, h))
+    let tx = RecorderTx { rows: rows_tx, events: ev_tx, rows_sent: 0, rows_dropped: Arc::new(AtomicU64::new(0)), events_dropped: 0 };
+    (tx, rows_rx, ev_rx)
 }
 
 impl Recorder {
-    fn run(mut self, rows: Receiver<Row>, events: Receiver<Event>, dropped: Arc<AtomicU64>) -> Summary {
-        let mut events = Some(events);
+    fn new(s: Settings) -> anyhow::Result<Self> {
+        let csv = match &s.record {
+            Some(p) => {
+                let f = File::create(p).map_err(|e| anyhow::anyhow!("--record {}: {e}", p.display()))?;
+                let mut w = BufWriter::with_capacity(1 << 20, f);
+                writeln!(w, "{}\n{HEADER}", comment_line("case", &s.case))?;
+                Some(w)
+            }
+            None => None,
+        };
+        let ring = (s.flight_rows > 0).then(|| FlightRecorder::new(s.flight_rows));
+        Ok(Recorder {
+            s,
+            csv,
+            ring,
+            line: String::with_capacity(512),
+            summary: Summary::default(),
+            last_dump: HashMap::new(),
+            last_flush: Instant::now(),
+            sd: shm_types::notify::Notifier::from_env(),
+            pending_row: None,
+            next_event: None,
+        })
+    }
+
+    fn run(mut self, rows: Receiver<(u64, Row)>, events: Receiver<(u64, Event)>, dropped: Arc<AtomicU64>) -> Summary {
         let mut reported_drops = 0;
         let mut last_drop_warning = Instant::now() - Duration::from_secs(2);
+        let mut next = Instant::now();
         loop {
-            let never = crossbeam_channel::never();
-            let ev = events.as_ref().unwrap_or(&never);
-            crossbeam_channel::select! {
-                recv(rows) -> r => match r {
-                    Ok(r) => self.take(r),
-                    Err(_) => break,
-                },
-                recv(ev) -> e => match e {
-                    Ok(e) => self.event(&rows, e),
-                    Err(_) => events = None,
-                },
-                default(Duration::from_millis(50)) => {}
-            }
+            let closed = self.pump(&rows, &events);
             if shm_types::process::take_dump_request() {
-                self.drain(&rows);
+                // everything the loop handed over until now
                 self.dump("sigusr1");
             }
             let n = dropped.load(Ordering::Relaxed);
@@ -154,15 +177,58 @@ impl Recorder {
             if self.last_flush.elapsed() >= Duration::from_secs(1) {
                 self.flush();
             }
-        }
-        // The loop is gone: what is still queued belongs to its last ticks.
-        if let Some(ev) = events {
-            for e in ev.try_iter() {
-                self.event(&rows, e);
+            if closed {
+                // The loop is gone and everything it queued is taken.
+                break;
+            }
+            // a fixed 100 Hz schedule; after a stall, from now on rather than catching up
+            next += POLL;
+            let now = Instant::now();
+            match next.checked_duration_since(now) {
+                Some(d) => std::thread::sleep(d),
+                None => next = now,
             }
         }
         self.flush();
         self.summary
+    }
+
+    /// Takes everything queued, in the loop's order: the rows handed over before each event,
+    /// then the event. True once the loop has hung up and nothing is left.
+    fn pump(&mut self, rows: &Receiver<(u64, Row)>, events: &Receiver<(u64, Event)>) -> bool {
+        let mut closed = false;
+        loop {
+            let row = match self.pending_row.take() {
+                Some(r) => Some(r),
+                None => match rows.try_recv() {
+                    Ok(r) => Some(r),
+                    Err(TryRecvError::Empty) => None,
+                    Err(TryRecvError::Disconnected) => {
+                        closed = true;
+                        None
+                    }
+                },
+            };
+            // Looked for after the row: an event sent before that row is visible by now.
+            if self.next_event.is_none() {
+                self.next_event = events.try_recv().ok();
+            }
+            match (row, self.next_event) {
+                // the row came after the event: the event first (its dump ends before this row)
+                (Some(r), Some((after, e))) if r.0 >= after => {
+                    self.pending_row = Some(r);
+                    self.next_event = None;
+                    self.event(e);
+                }
+                (Some((_, r)), _) => self.take(r),
+                // the rows before it are all in (or were dropped)
+                (None, Some((_, e))) => {
+                    self.next_event = None;
+                    self.event(e);
+                }
+                (None, None) => return closed,
+            }
+        }
     }
 
     fn take(&mut self, r: Row) {
@@ -181,14 +247,8 @@ impl Recorder {
         }
     }
 
-    /// Rows queued before an event belong before it in the ring.
-    fn drain(&mut self, rows: &Receiver<Row>) {
-        while let Ok(r) = rows.try_recv() {
-            self.take(r);
-        }
-    }
-
-    fn event(&mut self, rows: &Receiver<Row>, e: Event) {
+    /// Handled once every row before it is in the ring (see [`Recorder::pump`]).
+    fn event(&mut self, e: Event) {
         match e {
             Event::Status { t, from, to, announced } => {
                 self.summary.status_changes += 1;
@@ -201,7 +261,6 @@ impl Recorder {
                 self.sd.status(to.name());
                 // Leaving `starting` is no incident: an input that never came cannot go stale.
                 if bad && !announced && from != MapperStatus::Starting {
-                    self.drain(rows);
                     self.dump(to.name());
                 }
             }
@@ -270,4 +329,138 @@ fn write_ring(path: &Path, comments: &[String], ring: &FlightRecorder) -> std::i
     }
     w.flush()?;
     Ok(ring.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use daemon::record::parse_csv;
+
+    fn settings(dir: &Path, record: bool, flight_rows: usize) -> Settings {
+        Settings {
+            record: record.then(|| dir.join("run.csv")),
+            flight_dir: dir.join("flight"),
+            flight_rows,
+            prefix: "rectest".into(),
+            case: "S2".into(),
+        }
+    }
+
+    fn tmp(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("teleopd-recorder-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn row(k: u64, status: MapperStatus) -> Row {
+        Row { t: k as f64 * 1e-3, stylus_seq: k, status: status as u32, ..Row::default() }
+    }
+
+    fn stale(t: f64) -> Event {
+        Event::Status { t, from: MapperStatus::Running, to: MapperStatus::StylusStale, announced: false }
+    }
+
+    fn dumps(dir: &Path) -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(dir.join("flight")).map(|rd| rd.map(|e| e.unwrap().path()).collect()).unwrap_or_default();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn a_dump_ends_at_its_event_tick_although_later_rows_are_queued_with_it() {
+        let dir = tmp("order");
+        let (mut tx, h) = spawn(settings(&dir, true, 1000)).unwrap();
+        // all within one poll period: the thread finds rows after the event in the same batch
+        for k in 0..300 {
+            let st = if k < 200 { MapperStatus::Running } else { MapperStatus::StylusStale };
+            tx.row(row(k, st));
+            if k == 200 {
+                tx.event(stale(0.2));
+            }
+        }
+        drop(tx);
+        let s = h.join().unwrap();
+        assert_eq!(s.recorded, 300);
+        assert_eq!(s.status_changes, 1);
+        assert_eq!(s.flight_dumps.len(), 1);
+        let ring = parse_csv(&std::fs::read_to_string(&s.flight_dumps[0]).unwrap()).unwrap();
+        let seqs: Vec<u64> = ring.iter().map(|r| r.stylus_seq).collect();
+        assert_eq!(seqs, (0..=200).collect::<Vec<_>>(), "rows up to and including the event tick, in order");
+        let all = parse_csv(&std::fs::read_to_string(dir.join("run.csv")).unwrap()).unwrap();
+        assert_eq!(all.iter().map(|r| r.stylus_seq).collect::<Vec<_>>(), (0..300).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn rows_handed_over_across_polls_are_all_recorded_and_a_dump_keeps_the_ring_order() {
+        let dir = tmp("polls");
+        let (mut tx, h) = spawn(settings(&dir, true, 50)).unwrap();
+        for k in 0..120u64 {
+            tx.row(row(k, if k < 100 { MapperStatus::Running } else { MapperStatus::RobotStale }));
+            if k == 100 {
+                tx.event(Event::Status { t: 0.1, from: MapperStatus::Running, to: MapperStatus::RobotStale, announced: false });
+            }
+            if k % 7 == 0 {
+                std::thread::sleep(Duration::from_millis(3));
+            }
+        }
+        drop(tx);
+        let s = h.join().unwrap();
+        assert_eq!(s.recorded, 120);
+        let ring = parse_csv(&std::fs::read_to_string(&s.flight_dumps[0]).unwrap()).unwrap();
+        // a 50-row ring: the last 50 rows up to the event
+        assert_eq!(ring.iter().map(|r| r.stylus_seq).collect::<Vec<_>>(), (51..=100).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_announced_stop_or_leaving_starting_dumps_nothing() {
+        let dir = tmp("quiet");
+        let (mut tx, h) = spawn(settings(&dir, false, 100)).unwrap();
+        tx.row(row(0, MapperStatus::Starting));
+        tx.event(Event::Status { t: 0.0, from: MapperStatus::Starting, to: MapperStatus::RobotStale, announced: false });
+        tx.row(row(1, MapperStatus::StylusStale));
+        tx.event(Event::Status { t: 0.001, from: MapperStatus::RobotStale, to: MapperStatus::StylusStale, announced: true });
+        drop(tx);
+        let s = h.join().unwrap();
+        assert_eq!((s.recorded, s.status_changes), (0, 2));
+        assert!(s.flight_dumps.is_empty() && dumps(&dir).is_empty());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn dropped_rows_leave_gaps_and_an_event_after_them_still_ends_the_dump_at_its_tick() {
+        // the writer stalled (no pump) while the loop went on: a 4-row queue fills and drops
+        let dir = tmp("full");
+        let mut rec = Recorder::new(settings(&dir, true, 100)).unwrap();
+        let (mut tx, rows, events) = channels(4);
+        for k in 0..6 {
+            tx.row(row(k, MapperStatus::Running));
+        }
+        tx.event(stale(0.006));
+        assert_eq!(tx.rows_dropped(), 2);
+        assert!(!rec.pump(&rows, &events));
+        // the event came after rows 0..=5, of which 4 and 5 were dropped
+        assert_eq!(rec.ring.as_ref().unwrap().rows().map(|r| r.stylus_seq).collect::<Vec<_>>(), [0, 1, 2, 3]);
+        assert_eq!(rec.summary.flight_dumps.len(), 1);
+        // later rows, a second event within the same batch, more rows behind it
+        for k in 6..9 {
+            tx.row(row(k, MapperStatus::StylusStale));
+        }
+        tx.event(Event::Status { t: 0.009, from: MapperStatus::StylusStale, to: MapperStatus::Fault, announced: false });
+        tx.row(row(9, MapperStatus::Fault));
+        assert!(!rec.pump(&rows, &events));
+        rec.flush();
+        assert_eq!(rec.summary.flight_dumps.len(), 2);
+        let ring = parse_csv(&std::fs::read_to_string(&rec.summary.flight_dumps[1]).unwrap()).unwrap();
+        assert_eq!(ring.iter().map(|r| r.stylus_seq).collect::<Vec<_>>(), [0, 1, 2, 3, 6, 7, 8]);
+        assert_eq!(rec.ring.as_ref().unwrap().len(), 8);
+        drop(tx);
+        assert!(rec.pump(&rows, &events), "hung up and drained");
+        assert_eq!(rec.summary.recorded + 2, 10, "recorded + dropped = handed over");
+        let all = parse_csv(&std::fs::read_to_string(dir.join("run.csv")).unwrap()).unwrap();
+        assert_eq!(all.iter().map(|r| r.stylus_seq).collect::<Vec<_>>(), [0, 1, 2, 3, 6, 7, 8, 9]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -2,7 +2,8 @@
 //! deadline as watchdog so a silent stylus is noticed without a sample), computes with the
 //! newest robot feedback, answers with a force command (naming the stylus sample it answers)
 //! and a robot command. Per tick the loop neither logs nor allocates: it hands a `Row` and the
-//! rare status change to the recorder thread (`recorder.rs`), which writes and logs.
+//! rare status change to the recorder thread (`recorder.rs`) without waking it (it drains its
+//! queues every 10 ms), which writes and logs.
 
 use crate::recorder::{self, Event, RecorderTx};
 use anyhow::Result;

@@ -1,10 +1,12 @@
 //! haptic-driver: the 1 kHz device loop (`run`), device discovery (`probe`), evaluators (`eval`).
 
 mod openhaptics;
+mod operated;
 mod rt;
 mod telemetry;
 mod tick;
 
+use operated::OperatorSource;
 use tick::Tick;
 
 /// The real-time thread allocates from a preallocated pool (see `rt_alloc`), never the heap.
@@ -14,14 +16,15 @@ static GLOBAL: haptic_driver::rt_alloc::RtAlloc = haptic_driver::rt_alloc::RtAll
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 use haptic_driver::config::{DeviceKind, HapticConfig};
-use haptic_driver::device::{HapticDevice, MockDevice};
+use haptic_driver::device::{DeviceError, HapticDevice, MockDevice};
+use haptic_driver::operator::{Operator, Switching};
 use haptic_driver::pipeline::Pipeline;
 use haptic_driver::script::Script;
 use serde::Deserialize;
 use serde_json::json;
 use shm_types::ipc::{Inbox, Ipc};
 use shm_types::process::{self, exit};
-use shm_types::{ConfigError, DeviceStatus, ForceCommand, IpcConfig, StylusState};
+use shm_types::{ConfigError, DeviceStatus, ForceCommand, IpcConfig, SimTruth, StylusState};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
@@ -49,6 +52,10 @@ enum Cmd {
         /// mock backend: repeat the script
         #[arg(long = "loop")]
         looped: bool,
+        /// mock backend: the simulated operator (`haptic.operator`) holds the stylus, watching the
+        /// simulator's truth, and switches as in the case run (instead of a script)
+        #[arg(long, value_name = "SWITCHING", conflicts_with_all = ["script", "looped"])]
+        operator: Option<OperatorArg>,
         /// openhaptics backend: path to libHD.so (overrides `haptic.hd_library`)
         #[arg(long)]
         hd_library: Option<PathBuf>,
@@ -98,6 +105,12 @@ enum Device {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum OperatorArg {
+    Manual,
+    Automatic,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum EvalKind {
     Fk,
 }
@@ -137,7 +150,21 @@ fn main() {
                 probe(&cfg, json)
             }
         },
-        Cmd::Run { config, prefix, device, script, looped, hd_library, device_name, allow_non_rt, seconds, stats_json, record, die_with_parent } => {
+        Cmd::Run {
+            config,
+            prefix,
+            device,
+            script,
+            looped,
+            operator,
+            hd_library,
+            device_name,
+            allow_non_rt,
+            seconds,
+            stats_json,
+            record,
+            die_with_parent,
+        } => {
             if die_with_parent {
                 process::die_with_parent();
             }
@@ -153,10 +180,22 @@ fn main() {
                         cfg.script = s.display().to_string();
                     }
                     cfg.script_loop |= looped;
-                    run(&ipc, &cfg, allow_non_rt, seconds, stats_json, record).unwrap_or_else(|e| {
-                        tracing::error!("{e:#}");
-                        exit::IPC
-                    })
+                    let switching = operator.map(|o| match o {
+                        OperatorArg::Manual => Switching::Manual,
+                        OperatorArg::Automatic => Switching::Automatic,
+                    });
+                    if switching.is_some() && cfg.device != DeviceKind::Mock {
+                        eprintln!(
+                            "haptic-driver: --operator needs the mock device (haptic.device = \"mock\" or --device mock): \
+                             the simulated operator cannot hold a real stylus"
+                        );
+                        exit::CONFIG
+                    } else {
+                        run(&ipc, &cfg, switching, allow_non_rt, seconds, stats_json, record).unwrap_or_else(|e| {
+                            tracing::error!("{e:#}");
+                            exit::IPC
+                        })
+                    }
                 }
             }
         }
@@ -224,9 +263,47 @@ fn probe(cfg: &HapticConfig, json: bool) -> i32 {
     }
 }
 
+/// The mock backends' clock: one tick per period, deadlines by `rt::sleep_until`. Returns the
+/// device error that stopped it, if one did; the force is zero on return.
+fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_start: u64, t_end: Option<u64>) -> Option<DeviceError> {
+    haptic_driver::rt_alloc::enter_rt_thread();
+    let mut next = t_start;
+    tick.last_tick = t_start;
+    let mut device_error = None;
+    while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
+        next += period;
+        rt::sleep_until(next);
+        let t0 = shm_types::now_ns();
+        if t0 < next {
+            continue; // woken early by a signal
+        }
+        let reading = match device.read((t0 - t_start) as f64 * 1e-9) {
+            Ok(r) => r,
+            Err(e) => {
+                device_error = Some(e);
+                break;
+            }
+        };
+        let f = tick.step(t0, next, &reading);
+        if let Err(e) = device.write_force(f) {
+            device_error = Some(e);
+            break;
+        }
+        // Skip the deadlines already missed instead of bursting to catch up.
+        let t1 = shm_types::now_ns();
+        if t1 > next + period {
+            next = t1 - (t1 - next) % period;
+        }
+    }
+    let _ = device.write_force([0.0; 3]);
+    device_error
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run(
     ipc_cfg: &IpcConfig,
     cfg: &HapticConfig,
+    operator: Option<Switching>,
     allow_non_rt: bool,
     seconds: Option<f64>,
     stats_json: Option<PathBuf>,
@@ -234,10 +311,20 @@ fn run(
 ) -> Result<i32> {
     enum Backend {
         Mock(Box<dyn HapticDevice>),
+        /// the mock held by the simulated operator, kept concrete for its figures after the loop
+        Operated(Box<MockDevice<OperatorSource>>),
         Hd(openhaptics::HdDevice),
     }
-    let mut backend = match cfg.device {
-        DeviceKind::Mock => {
+    // Opened before the device: the operator's device subscribes to the simulator's truth.
+    let ipc = Ipc::open_cfg(ipc_cfg, "haptic-driver")?;
+    let n = ipc.names.clone();
+    let mut backend = match (cfg.device, operator) {
+        (DeviceKind::Mock, Some(switching)) => {
+            let op = Operator::new(cfg.operator.clone(), cfg.omni.clone(), switching);
+            let truth = Inbox::<SimTruth>::new(ipc.subscriber(&n.sim_truth())?);
+            Backend::Operated(Box::new(MockDevice::new(OperatorSource::new(op, truth), cfg.nominal_max_force_n)))
+        }
+        (DeviceKind::Mock, None) => {
             let script = if cfg.script.is_empty() {
                 Script::default_motion()
             } else {
@@ -256,7 +343,7 @@ fn run(
             };
             Backend::Mock(Box::new(MockDevice::new(script, cfg.nominal_max_force_n)))
         }
-        DeviceKind::Openhaptics => {
+        (DeviceKind::Openhaptics, _) => {
             let lib = (!cfg.hd_library.is_empty()).then(|| Path::new(&cfg.hd_library));
             let name = (!cfg.device_name.is_empty()).then_some(cfg.device_name.as_str());
             match openhaptics::HdDevice::open(lib, name) {
@@ -270,11 +357,10 @@ fn run(
     };
     let info = match &backend {
         Backend::Mock(d) => d.info(),
+        Backend::Operated(d) => d.info(),
         Backend::Hd(d) => d.info(),
     };
 
-    let ipc = Ipc::open_cfg(ipc_cfg, "haptic-driver")?;
-    let n = ipc.names.clone();
     let rt = rt::setup(cfg.rt_priority, (cfg.cpu >= 0).then_some(cfg.cpu as usize));
     if !rt.realtime() {
         if !allow_non_rt {
@@ -310,37 +396,10 @@ fn run(
     let t_end = seconds.map(|s| t_start + (s * 1e9) as u64);
     let mut device_error = None;
     match &mut backend {
-        Backend::Mock(device) => {
-            let period = cfg.period_ns();
-            haptic_driver::rt_alloc::enter_rt_thread();
-            let mut next = t_start;
-            tick.last_tick = t_start;
-            while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
-                next += period;
-                rt::sleep_until(next);
-                let t0 = shm_types::now_ns();
-                if t0 < next {
-                    continue; // woken early by a signal
-                }
-                let reading = match device.read((t0 - t_start) as f64 * 1e-9) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        device_error = Some(e);
-                        break;
-                    }
-                };
-                let f = tick.step(t0, next, &reading);
-                if let Err(e) = device.write_force(f) {
-                    device_error = Some(e);
-                    break;
-                }
-                // Skip the deadlines already missed instead of bursting to catch up.
-                let t1 = shm_types::now_ns();
-                if t1 > next + period {
-                    next = t1 - (t1 - next) % period;
-                }
-            }
-            let _ = device.write_force([0.0; 3]);
+        Backend::Mock(device) => device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end),
+        Backend::Operated(device) => {
+            device.source.t_start_ns = t_start;
+            device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end);
         }
         Backend::Hd(dev) => {
             // The device's own servo thread is the clock: each callback is one tick.
@@ -376,7 +435,7 @@ fn run(
     };
     tracing::info!(ticks = summary.ticks, overruns = summary.overruns, "haptic-driver stopping");
     if let Some(path) = stats_json {
-        let s = json!({
+        let mut s = json!({
             "process": "haptic-driver",
             "services": {
                 "stylus": { "published": published },
@@ -388,6 +447,19 @@ fn run(
             "send_errors": send_errors,
             "device": info,
         });
+        if let Backend::Operated(d) = &backend {
+            let src = &d.source;
+            let truth = src.truth.counts();
+            s["operator"] = json!({
+                "phase": format!("{:?}", src.op.phase()),
+                "presses_first": src.op.presses[0],
+                "presses_second": src.op.presses[1],
+                "truth_received": truth.received,
+                "truth_rejected": truth.rejected,
+            });
+            // `teleopd demo` merges "summary" into its own
+            s["summary"] = json!({ "operator": s["operator"].clone() });
+        }
         std::fs::write(path, s.to_string())?;
     }
     Ok(code)

@@ -15,7 +15,7 @@ use serde::Deserialize;
 use serde_json::json;
 use shm_types::ipc::{send, Inbox, Ipc};
 use shm_types::process::{self, exit};
-use shm_types::{ConfigError, IpcConfig, RobotCommand, RobotFeedback};
+use shm_types::{ConfigError, IpcConfig, RobotCommand, RobotFeedback, SimTruth, Xi};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
@@ -221,6 +221,9 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
     let n = ipc.names.clone();
     let mut commands = Inbox::<RobotCommand>::new(ipc.subscriber(&n.robot_command())?);
     let fb_pub = ipc.publisher::<RobotFeedback>(&n.robot_feedback())?;
+    // The simulator's ground truth, for the simulated operator and the task monitor; a real
+    // robot has no such channel.
+    let truth_pub = if simulated { Some(ipc.publisher::<SimTruth>(&n.sim_truth())?) } else { None };
     let limits = ProxyLimits { deadman_ns: (cfg.deadman_ms * 1e6) as u64, max_v: cfg.base.max_v, max_omega: cfg.base.max_omega };
     let mut proxy = Proxy::new(cfg.youbot.clone(), limits);
     let mut recorder = match &record {
@@ -235,7 +238,9 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
     let t_start = shm_types::now_ns();
     let t_end = seconds.map(|s| t_start + (s * 1e9) as u64);
     let mut next = t_start;
-    let (mut seq, mut published) = (0u64, 0u64);
+    let (mut seq, mut published, mut truth_published) = (0u64, 0u64, 0u64);
+    // mode and ξ of the last command received, reported in the truth
+    let (mut last_mode, mut last_xi) = (0u32, Xi::default());
     let mut was_deadman = true;
     while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
         next += period;
@@ -243,6 +248,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
         let now = shm_types::now_ns();
         if let Some(c) = commands.poll(now) {
             proxy.on_command(now, &c);
+            (last_mode, last_xi) = (c.mode, c.xi);
         }
         let st = driver.state(now);
         let dc = proxy.tick(now, &st);
@@ -254,6 +260,16 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
         let fb = proxy.feedback(seq, now, &st, simulated);
         if send(&fb_pub, fb).is_ok() {
             published += 1;
+        }
+        if let (Driver::Sim(d), Some(p)) = (&driver, &truth_pub) {
+            let mut t = d.sim.truth();
+            t.seq = seq;
+            t.stamp_ns = now;
+            t.command_mode = last_mode;
+            t.xi = last_xi;
+            if send(p, t).is_ok() {
+                truth_published += 1;
+            }
         }
         if let Some(r) = recorder.as_mut() {
             let (pose, collisions) = match &driver {
@@ -299,6 +315,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
         });
         match &driver {
             Driver::Sim(d) => {
+                s["services"]["sim_truth"] = json!({ "published": truth_published });
                 let out = d.output();
                 s["sim"] = json!({
                     "pose": out.pose,

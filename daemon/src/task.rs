@@ -1,0 +1,169 @@
+//! The paper's task as a score: from the simulator's ground truth and the force commands, the
+//! figures `teleopd demo` reports (`"task"` in its summary) and the task report tabulates.
+
+use serde::Serialize;
+use shm_types::{truth_flags, ForceCommand, MapperStatus, SimTruth};
+
+/// The task figures of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TaskSummary {
+    pub completed: bool,
+    /// from the start of the run to the object set down on its place, s (NaN if not completed;
+    /// serialised as null)
+    pub t_task_s: f64,
+    /// navigation ↔ manipulation changes, see [`TaskMonitor`]
+    pub mode_switches: u64,
+    /// base contacts with walls or obstacles
+    pub collisions: u64,
+    /// the base footprint's smallest true distance to any wall or obstacle (the tables it parks
+    /// at included), m
+    pub min_obstacle_distance_m: f64,
+    /// the largest |F_e| the mapper commanded, N
+    pub peak_force_n: f64,
+}
+
+impl TaskSummary {
+    pub fn to_json(&self) -> serde_json::Value {
+        let num = |v: f64| if v.is_finite() { serde_json::json!(v) } else { serde_json::Value::Null };
+        serde_json::json!({
+            "completed": self.completed,
+            "t_task_s": num(self.t_task_s),
+            "mode_switches": self.mode_switches,
+            "collisions": self.collisions,
+            "min_obstacle_distance_m": num(self.min_obstacle_distance_m),
+            "peak_force_n": self.peak_force_n,
+        })
+    }
+}
+
+/// Watches a run. A mode switch is a change of the dominant motion: navigation while ξ_v > 0.6,
+/// manipulation once ξ_v < 0.4 (hysteresis, so a blend hovering at one value is one switch, not
+/// many), counted only in commands of a running mapper (a hold sends ξ = 0 and is no switch).
+/// In the manual cases ξ_v is 0 or 1, so this counts the button toggles the robot obeyed; in
+/// the automatic ones, the blends that went through.
+#[derive(Debug, Clone)]
+pub struct TaskMonitor {
+    start_s: f64,
+    completed_at: Option<f64>,
+    navigating: Option<bool>,
+    mode_switches: u64,
+    collisions: u64,
+    min_clearance: f64,
+    peak_force: f64,
+}
+
+impl TaskMonitor {
+    /// `start_s`: the run's start on the clock later calls use.
+    pub fn new(start_s: f64) -> Self {
+        Self {
+            start_s,
+            completed_at: None,
+            navigating: None,
+            mode_switches: 0,
+            collisions: 0,
+            min_clearance: f64::INFINITY,
+            peak_force: 0.0,
+        }
+    }
+
+    pub fn on_truth(&mut self, now_s: f64, t: &SimTruth) {
+        if self.completed_at.is_some() {
+            return;
+        }
+        self.collisions = self.collisions.max(t.collisions);
+        if t.clearance.is_finite() {
+            self.min_clearance = self.min_clearance.min(t.clearance);
+        }
+        if t.flags & truth_flags::COMPLETED != 0 {
+            self.completed_at = Some(now_s);
+        }
+    }
+
+    pub fn on_force(&mut self, f: &ForceCommand) {
+        if self.completed_at.is_some() {
+            return;
+        }
+        let n = (f.f_e[0].powi(2) + f.f_e[1].powi(2) + f.f_e[2].powi(2)).sqrt();
+        if n.is_finite() {
+            self.peak_force = self.peak_force.max(n);
+        }
+        let running = f.status == MapperStatus::Running as u32 || f.status == MapperStatus::Resuming as u32;
+        if !running || !f.xi.xi_v.is_finite() {
+            return;
+        }
+        let now = match self.navigating {
+            None => f.xi.xi_v >= 0.5,
+            Some(true) => f.xi.xi_v >= 0.4,
+            Some(false) => f.xi.xi_v > 0.6,
+        };
+        if self.navigating.is_some_and(|was| was != now) {
+            self.mode_switches += 1;
+        }
+        self.navigating = Some(now);
+    }
+
+    pub fn completed(&self) -> bool {
+        self.completed_at.is_some()
+    }
+
+    pub fn summary(&self) -> TaskSummary {
+        TaskSummary {
+            completed: self.completed(),
+            t_task_s: self.completed_at.map(|t| t - self.start_s).unwrap_or(f64::NAN),
+            mode_switches: self.mode_switches,
+            collisions: self.collisions,
+            min_obstacle_distance_m: if self.min_clearance.is_finite() { self.min_clearance } else { f64::NAN },
+            peak_force_n: self.peak_force,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::Xi;
+
+    fn force(xi_v: f64, status: MapperStatus, f: f64) -> ForceCommand {
+        ForceCommand { status: status as u32, f_e: [f, 0.0, 0.0], xi: Xi { xi_v, ..Default::default() }, ..Default::default() }
+    }
+
+    #[test]
+    fn counts_switches_with_hysteresis_and_ignores_holds() {
+        let mut m = TaskMonitor::new(10.0);
+        for v in [1.0, 0.9, 0.55, 0.45, 0.41, 0.45, 0.3, 0.5, 0.59, 0.2, 0.7, 1.0] {
+            m.on_force(&force(v, MapperStatus::Running, 0.0));
+        }
+        // 1 → (0.3: manipulation) → (0.7: navigation)
+        assert_eq!(m.summary().mode_switches, 2);
+        m.on_force(&force(0.0, MapperStatus::StylusStale, 0.0));
+        assert_eq!(m.summary().mode_switches, 2, "a hold's ξ = 0 is no switch");
+        m.on_force(&force(0.0, MapperStatus::Running, 0.0));
+        assert_eq!(m.summary().mode_switches, 3);
+    }
+
+    #[test]
+    fn task_time_collisions_clearance_and_peak_force() {
+        let mut m = TaskMonitor::new(10.0);
+        m.on_force(&force(1.0, MapperStatus::Running, -2.5));
+        let mut t = SimTruth { clearance: 0.8, collisions: 0, ..Default::default() };
+        m.on_truth(11.0, &t);
+        t.clearance = 0.12;
+        t.collisions = 1;
+        m.on_truth(12.0, &t);
+        assert!(!m.completed());
+        assert!(m.summary().t_task_s.is_nan());
+        t.flags = truth_flags::COMPLETED;
+        t.clearance = 0.5;
+        m.on_truth(42.5, &t);
+        m.on_force(&force(1.0, MapperStatus::Running, 3.3));
+        let s = m.summary();
+        assert!(s.completed);
+        assert_eq!(s.t_task_s, 32.5);
+        assert_eq!(s.collisions, 1);
+        assert_eq!(s.min_obstacle_distance_m, 0.12);
+        assert_eq!(s.peak_force_n, 2.5, "nothing after completion counts");
+        let j = s.to_json();
+        assert_eq!(j["t_task_s"], 32.5);
+        assert_eq!(TaskMonitor::new(0.0).summary().to_json()["t_task_s"], serde_json::Value::Null);
+    }
+}
