@@ -309,6 +309,7 @@ fn run(
     stats_json: Option<PathBuf>,
     record: Option<PathBuf>,
 ) -> Result<i32> {
+    #[allow(clippy::large_enum_variant)] // one per process, never moved in the loop
     enum Backend {
         Mock(Box<dyn HapticDevice>),
         /// the mock held by the simulated operator, kept concrete for its figures after the loop
