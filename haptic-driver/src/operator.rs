@@ -738,7 +738,17 @@ mod tests {
         op.feel([-3.0, 0.0, 0.0]);
         let (j1, _) = op.sample(0.001);
         let (p0, p1) = (p_m(&omni, &j0), p_m(&omni, &j1));
-        assert!((p1[0] - p0[0] + 0.01).abs() < 1e-6, "3 N / 300 N/m = 10 mm back: {p0:?} {p1:?}");
+        // 3 N / 300 N/m = 10 mm back, less the 1 ms (of 1 s) the hand has had to push against it
+        assert!((p1[0] - p0[0] + 0.01 * (1.0 - 0.001)).abs() < 1e-6, "{p0:?} {p1:?}");
+        // a steady force is pushed against: after 5 s the hand is back where it meant to be
+        let mut t = 0.001;
+        let mut j = j1;
+        while t < 5.0 {
+            t += 0.001;
+            j = op.sample(t).0;
+        }
+        let p = p_m(&omni, &j);
+        assert!((p[0] - p0[0]).abs() < 1e-4, "{p:?}");
     }
 
     #[test]
