@@ -72,9 +72,16 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
         c.stamp_ns
     };
     let end = Instant::now() + Duration::from_secs(10);
+    // everything the peer gets, kept: the changed gripper opening is sent once, at once, and may
+    // arrive before the first matching cmd_vel
+    let mut seen: Vec<Value> = Vec::new();
     let tw = loop {
         publish(&mut c);
-        if let Some(v) = peer.wait_for(Duration::from_millis(10), |v| v["topic"] == "cmd_vel" && v["linear"][0] == 0.3) {
+        let hit = peer.wait_for(Duration::from_millis(10), |v| {
+            seen.push(v.clone());
+            v["topic"] == "cmd_vel" && v["linear"][0] == 0.3
+        });
+        if let Some(v) = hit {
             break v;
         }
         assert!(Instant::now() < end, "the commands did not reach cmd_vel");
@@ -96,7 +103,7 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
     let got: Vec<Value> = peer.drain();
     let arm = got.iter().rev().find(|v| v["topic"] == "arm").expect("no arm command");
     assert_eq!(arm["positions"].as_array().unwrap().iter().map(|p| p[0].as_str().unwrap()).collect::<Vec<_>>(), ["arm_joint_1", "arm_joint_2", "arm_joint_3", "arm_joint_4", "arm_joint_5"]);
-    assert!(got.iter().any(|v| v["topic"] == "gripper" && v["positions"][0][2] == 0.005 && v["positions"][1][1] == "m"));
+    assert!(seen.iter().chain(&got).any(|v| v["topic"] == "gripper" && v["positions"][0][2] == 0.005 && v["positions"][1][1] == "m"));
     let vel: Vec<&Value> = got.iter().filter(|v| v["topic"] == "cmd_vel").collect();
     let t = |v: &Value| v["t_ns"].as_u64().unwrap();
     let zero = |v: &Value| v["linear"] == json!([0.0, 0.0, 0.0]) && v["angular"] == json!([0.0, 0.0, 0.0]);
