@@ -19,6 +19,9 @@ fi
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TARGET_DIR=${TARGET_DIR:-target}
+# absolute: criterion runs the bench binaries from benches/, and writes its reports under
+# $CARGO_TARGET_DIR/criterion relative to there
+case $TARGET_DIR in /*) ;; *) TARGET_DIR=$PWD/$TARGET_DIR ;; esac
 RUNS=${RUNS:-5}
 PHASE_SECONDS=${PHASE_SECONDS:-20}
 CRITERION_SECONDS=${CRITERION_SECONDS:-3}
