@@ -179,16 +179,11 @@ pub fn check_world(w: &str) -> Result<(), String> {
 
 /// The rule of [`tlx::p_o`] for one rating: finite, within 0..100, a multiple of 5 (to 1e-9).
 fn check_rating(r: f64) -> Result<(), String> {
-    if !r.is_finite() {
-        return Err(format!("{r} is not a finite number"));
-    }
-    if !(0.0..=100.0).contains(&r) {
-        return Err(format!("{r} is outside 0..100"));
-    }
-    if (r - 5.0 * (r / 5.0).round()).abs() > 1e-9 {
-        return Err(format!("{r} is not a multiple of 5"));
-    }
-    Ok(())
+    crate::tlx::check_rating(r).map_err(|e| match e {
+        crate::tlx::BadRating::NonFinite => format!("{r} is not a finite number"),
+        crate::tlx::BadRating::OutOfRange => format!("{r} is outside 0..100"),
+        crate::tlx::BadRating::NotAStep => format!("{r} is not a multiple of 5"),
+    })
 }
 
 fn check_t_task(t: f64, success: bool) -> Result<(), String> {

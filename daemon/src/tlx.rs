@@ -5,6 +5,28 @@
 /// Number of NASA-TLX scales.
 pub const SCALES: usize = 6;
 
+/// Why a single rating is not one (the NASA-TLX rule: 0..=100 in steps of 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BadRating {
+    NonFinite,
+    OutOfRange,
+    NotAStep,
+}
+
+/// One rating: finite, in 0..=100, and a multiple of 5 (within 1e-9, so 35.000000000001 from a
+/// float pipeline is accepted).
+pub fn check_rating(r: f64) -> Result<(), BadRating> {
+    if !r.is_finite() {
+        Err(BadRating::NonFinite)
+    } else if !(0.0..=100.0).contains(&r) {
+        Err(BadRating::OutOfRange)
+    } else if (r - 5.0 * (r / 5.0).round()).abs() > 1e-9 {
+        Err(BadRating::NotAStep)
+    } else {
+        Ok(())
+    }
+}
+
 /// Eq. (16): the mean of exactly six ratings, each in 0..=100 and a multiple of 5 (a rating
 /// within 1e-9 of a multiple counts, so 35.000000000001 from a float pipeline is accepted).
 pub fn p_o(ratings: &[f64]) -> Result<f64, String> {
@@ -13,14 +35,11 @@ pub fn p_o(ratings: &[f64]) -> Result<f64, String> {
     }
     for (i, &r) in ratings.iter().enumerate() {
         let name = format!("I{}", i + 1);
-        if !r.is_finite() {
-            return Err(format!("rating {name} must be a finite number, got {r}"));
-        }
-        if !(0.0..=100.0).contains(&r) {
-            return Err(format!("rating {name} = {r} is outside 0..100"));
-        }
-        if (r - 5.0 * (r / 5.0).round()).abs() > 1e-9 {
-            return Err(format!("rating {name} = {r} is not a multiple of 5"));
+        match check_rating(r) {
+            Ok(()) => {}
+            Err(BadRating::NonFinite) => return Err(format!("rating {name} must be a finite number, got {r}")),
+            Err(BadRating::OutOfRange) => return Err(format!("rating {name} = {r} is outside 0..100")),
+            Err(BadRating::NotAStep) => return Err(format!("rating {name} = {r} is not a multiple of 5")),
         }
     }
     Ok(ratings.iter().sum::<f64>() / SCALES as f64)
