@@ -178,8 +178,6 @@ pub struct Operator {
     ring: [(f64, SimTruth); PERCEPT_CAPACITY],
     head: usize,
     len: usize,
-    /// the newest sample seen so far
-    current: Option<(f64, SimTruth)>,
     phase: Phase,
     /// (stage, holding) of the leg being driven, and the next via point of its route
     leg: (u32, bool),
@@ -204,8 +202,6 @@ pub struct Operator {
     /// automatic reach: closing in by pushing (true) or reaching by pulling
     pushing: bool,
     last_t: Option<f64>,
-    /// the perceived sample's time the phase logic last ran on
-    seen_t: f64,
     /// button presses made, by bit (first, second)
     pub presses: [u64; 2],
 }
@@ -231,7 +227,6 @@ impl Operator {
             ring: [(0.0, SimTruth::default()); PERCEPT_CAPACITY],
             head: 0,
             len: 0,
-            current: None,
             phase: Phase::Waiting,
             leg: (u32::MAX, false),
             via: 0,
@@ -246,7 +241,6 @@ impl Operator {
             clipped_since: None,
             pushing: true,
             last_t: None,
-            seen_t: f64::NEG_INFINITY,
             presses: [0; 2],
         }
     }
@@ -274,26 +268,24 @@ impl Operator {
         }
     }
 
-    /// The newest sample old enough to have been seen at `t_s`.
-    fn seen(&mut self, t_s: f64) -> Option<(f64, SimTruth)> {
+    /// The newest of the samples that became old enough to be seen since the last call, if any.
+    fn newly_seen(&mut self, t_s: f64) -> Option<SimTruth> {
         let delay = self.p.reaction_ms * 1e-3;
+        let mut newest = None;
         while self.len > 0 && self.ring[self.head].0 + delay <= t_s {
-            self.current = Some(self.ring[self.head]);
+            newest = Some(self.ring[self.head].1);
             self.head = (self.head + 1) % PERCEPT_CAPACITY;
             self.len -= 1;
         }
-        self.current
+        newest
     }
 
     /// Joints (paper convention) and the button word at `t_s`.
     pub fn sample(&mut self, t_s: f64) -> ([f64; 6], u32) {
         let dt = self.last_t.map(|l| (t_s - l).clamp(0.0, 0.1)).unwrap_or(0.0);
         self.last_t = Some(t_s);
-        if let Some((t_seen, s)) = self.seen(t_s) {
-            if t_seen > self.seen_t {
-                self.seen_t = t_seen;
-                self.decide(t_s, &s);
-            }
+        if let Some(s) = self.newly_seen(t_s) {
+            self.decide(t_s, &s);
         }
         // the hand moves towards its aim at bounded speed, inside the device's reach
         let step = self.aim - self.hand;
@@ -320,22 +312,28 @@ impl Operator {
             .is_some_and(|q| self.omni.within_limits(&[q[0], q[1], q[2], 0.0, 0.0, 0.0]))
     }
 
-    /// `off` (from neutral) if the device can put the stylus there, else the farthest point
-    /// towards it from neutral that it can (bisection).
-    fn reachable(&self, off: Vector3<f64>) -> Vector3<f64> {
-        if self.feasible(&off) {
-            return off;
+    /// The farthest point from the feasible `from` towards `to` (on the segment) that the device
+    /// can put the stylus at (bisection); `to` itself if it can.
+    fn farthest(&self, from: Vector3<f64>, to: Vector3<f64>, steps: usize) -> Vector3<f64> {
+        if self.feasible(&to) {
+            return to;
         }
         let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..20 {
+        for _ in 0..steps {
             let mid = 0.5 * (lo + hi);
-            if self.feasible(&(off * mid)) {
+            if self.feasible(&(from + (to - from) * mid)) {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        off * lo
+        from + (to - from) * lo
+    }
+
+    /// `off` (from neutral) if the device can put the stylus there, else the farthest point
+    /// towards it from neutral that it can.
+    fn reachable(&self, off: Vector3<f64>) -> Vector3<f64> {
+        self.farthest(Vector3::zeros(), off, 20)
     }
 
     /// From the feasible `from` towards `to` one axis at a time (height, then the horizontal
@@ -345,26 +343,11 @@ impl Operator {
         if self.feasible(&to) {
             return to;
         }
-        let mut c = if self.feasible(&from) { from } else { self.reachable(from) };
+        let mut c = self.reachable(from);
         for k in [2, 0, 1] {
             let mut w = c;
             w[k] = to[k];
-            if self.feasible(&w) {
-                c = w;
-                continue;
-            }
-            let (mut lo, mut hi) = (0.0, 1.0);
-            for _ in 0..16 {
-                let mid = 0.5 * (lo + hi);
-                let mut m = c;
-                m[k] = c[k] + mid * (to[k] - c[k]);
-                if self.feasible(&m) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            c[k] += lo * (to[k] - c[k]);
+            c = self.farthest(c, w, 16);
         }
         c
     }
@@ -441,7 +424,7 @@ impl Operator {
                     self.enter(Phase::Switch(Mode::Navigation));
                     return;
                 }
-                self.drive(s, mount);
+                self.drive(s, mount, goal_dist);
             }
             Phase::Switch(to) => {
                 let now_in = s.command_mode == to as u32;
@@ -591,7 +574,7 @@ impl Operator {
     }
 
     /// Steering through the leg's via points, then to the approach point before the goal.
-    fn drive(&mut self, s: &SimTruth, mount: [f64; 2]) {
+    fn drive(&mut self, s: &SimTruth, mount: [f64; 2], goal_dist: f64) {
         let [x, y, yaw] = s.pose;
         let n = (s.route_len as usize).min(s.route.len());
         while self.via < n {
@@ -623,7 +606,7 @@ impl Operator {
         let e = to_base(yaw, [point[0] - x, point[1] - y]);
         let heading = e[1].atan2(e[0]);
         let dist = e[0].hypot(e[1]);
-        let to_go = if self.via < n { dist } else { ((s.goal_xy[0] - mount[0]).hypot(s.goal_xy[1] - mount[1]) - self.standoff_now).max(0.0) };
+        let to_go = if self.via < n { dist } else { (goal_dist - self.standoff_now).max(0.0) };
         let turn = (self.p.k_turn * heading).clamp(-self.p.turn_reach, self.p.turn_reach);
         let facing = heading.cos().max(0.0).powi(4);
         let fwd = (self.p.k_drive * to_go + 0.008).min(self.p.drive_reach) * facing;

@@ -517,9 +517,10 @@ impl Simulator {
     }
 
     /// What a camera-watching operator could know of the task right now (see
-    /// [`shm_types::SimTruth`]); the caller numbers and stamps it and adds the command's ξ and
-    /// mode. The route is the current leg's: to the object until it is held, then to its place.
-    pub fn truth(&self) -> shm_types::SimTruth {
+    /// [`shm_types::SimTruth`]), numbered `seq`, stamped `stamp_ns`, with the mode and ξ of
+    /// `applied`, the last robot command received (none yet: 0 and ξ = 0). The route is the
+    /// current leg's: to the object until it is held, then to its place.
+    pub fn truth(&self, seq: u64, stamp_ns: u64, applied: Option<&shm_types::RobotCommand>) -> shm_types::SimTruth {
         use shm_types::truth_flags as f;
         let o = &self.last;
         let mut flags = 0;
@@ -540,6 +541,10 @@ impl Simulator {
             None => Route::default(),
         };
         shm_types::SimTruth {
+            seq,
+            stamp_ns,
+            command_mode: applied.map(|c| c.mode).unwrap_or(0),
+            xi: applied.map(|c| c.xi).unwrap_or_default(),
             flags,
             stage: self.stage as u32,
             steps: self.world.task.len() as u32,

@@ -169,18 +169,49 @@ fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
+/// The ground truth of the current leg: route, target, flags, and the command's mode and ξ.
+fn check_truth(sim: &Simulator, holding: bool) {
+    use shm_types::{truth_flags, Mode, RobotCommand, Xi};
+    let cmd = RobotCommand { mode: Mode::Blended as u32, xi: Xi { xi_v: 0.25, ..Default::default() }, ..Default::default() };
+    let t = sim.truth(7, 42, Some(&cmd));
+    assert_eq!((t.seq, t.stamp_ns, t.command_mode, t.xi), (7, 42, cmd.mode, cmd.xi));
+    assert_eq!(t.validate(), Ok(()));
+    let (w, o) = (sim.world(), sim.output());
+    let step = w.task[0];
+    assert_eq!((t.pose, t.ee, t.steps, t.stage), (o.pose, o.ee, 1, 0));
+    assert_eq!(t.flags & truth_flags::HOLDING != 0, holding);
+    assert_eq!(t.flags & truth_flags::COMPLETED, 0);
+    let (route, goal) = if holding {
+        (step.place_route, [w.places[step.place].x, w.places[step.place].y])
+    } else {
+        let c = sim.object_position(step.object);
+        assert_eq!(t.target, c, "the object's centre until it is held");
+        (step.pick_route, [c[0], c[1]])
+    };
+    assert_eq!((t.route_len as usize, &t.route[..route.len]), (route.len, route.as_slice()));
+    assert_eq!(t.goal_xy, goal);
+    assert_eq!(t.clearance, w.footprint_clearance(o.pose, [0.29, 0.19]));
+    let none = sim.truth(1, 1, None);
+    assert_eq!((none.command_mode, none.xi), (0, Xi::default()));
+}
+
 fn run_task(world: &str, to_pick: &[[f64; 3]], to_place: &[[f64; 3]]) {
     let mut s = Script::new(sim(world));
+    check_truth(&s.sim, false);
     for w in to_pick {
         s.drive_to(*w);
     }
     let o = s.sim.output();
     assert!(o.d < 0.2, "work area: d = {}", o.d);
+    check_truth(&s.sim, false);
     s.pick();
+    check_truth(&s.sim, true);
     for w in to_place {
         s.drive_to(*w);
     }
     s.place();
+    let t = s.sim.truth(1, 1, None);
+    assert_eq!((t.stage, t.flags & shm_types::truth_flags::COMPLETED != 0, t.route_len), (1, true, 0));
     let o = s.sim.output();
     assert_eq!(s.placed, Some(0));
     assert!(o.events.task_completed && o.d_st.is_none() && o.events.holding.is_none());

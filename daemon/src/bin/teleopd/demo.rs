@@ -223,13 +223,11 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         watch.monitor = Some((t0, TaskMonitor::new(0.0)));
     }
     tracing::info!(startup_s = t_spawn.elapsed().as_secs_f64(), "stack up, running for {} s", args.seconds);
-    let mut task_done = false;
     while failed_early.is_none() && t0.elapsed().as_secs_f64() < args.seconds && !process::stop_requested() {
         // 200 Hz: the task score sees every fifth force command and every truth sample
         std::thread::sleep(Duration::from_millis(5));
         watch.poll();
         if watch.monitor.as_ref().is_some_and(|(_, m)| m.completed()) {
-            task_done = true;
             tracing::info!(t_task_s = t0.elapsed().as_secs_f64(), "task completed; stopping the stack");
             break;
         }
@@ -265,10 +263,10 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     if let Some(name) = failed_early {
         tracing::error!("{name} exited early; stopping the stack");
     }
-    if args.task && !task_done {
+    let task = watch.monitor.as_ref().map(|(_, m)| m.summary());
+    if task.is_some_and(|t| !t.completed) {
         tracing::warn!("the task did not complete within {} s", args.seconds);
     }
-    let task = watch.monitor.as_ref().map(|(_, m)| m.summary());
     drop(watch);
     for p in procs.iter_mut().filter(|p| p.exit.is_none()) {
         p.rss_end_kib = proc_status_kib(p.child.id(), "VmRSS:");

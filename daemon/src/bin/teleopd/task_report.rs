@@ -29,10 +29,7 @@ fn label(c: Case) -> &'static str {
     match Case::of(&c.config()) {
         Case::C1 => "S1 (C1)",
         Case::C5 => "S2 (C5)",
-        Case::C2 => "C2",
-        Case::C3 => "C3",
-        Case::C4 => "C4",
-        _ => c.name(),
+        other => other.name(),
     }
 }
 

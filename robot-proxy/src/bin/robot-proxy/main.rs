@@ -15,7 +15,7 @@ use serde::Deserialize;
 use serde_json::json;
 use shm_types::ipc::{send, Inbox, Ipc};
 use shm_types::process::{self, exit};
-use shm_types::{ConfigError, IpcConfig, RobotCommand, RobotFeedback, SimTruth, Xi};
+use shm_types::{ConfigError, IpcConfig, RobotCommand, RobotFeedback, SimTruth};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
@@ -239,8 +239,8 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
     let t_end = seconds.map(|s| t_start + (s * 1e9) as u64);
     let mut next = t_start;
     let (mut seq, mut published, mut truth_published) = (0u64, 0u64, 0u64);
-    // mode and ξ of the last command received, reported in the truth
-    let (mut last_mode, mut last_xi) = (0u32, Xi::default());
+    // the last command received: its mode and ξ are reported in the truth
+    let mut last_command: Option<RobotCommand> = None;
     let mut was_deadman = true;
     while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
         next += period;
@@ -248,7 +248,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
         let now = shm_types::now_ns();
         if let Some(c) = commands.poll(now) {
             proxy.on_command(now, &c);
-            (last_mode, last_xi) = (c.mode, c.xi);
+            last_command = Some(c);
         }
         let st = driver.state(now);
         let dc = proxy.tick(now, &st);
@@ -262,12 +262,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
             published += 1;
         }
         if let (Driver::Sim(d), Some(p)) = (&driver, &truth_pub) {
-            let mut t = d.sim.truth();
-            t.seq = seq;
-            t.stamp_ns = now;
-            t.command_mode = last_mode;
-            t.xi = last_xi;
-            if send(p, t).is_ok() {
+            if send(p, d.sim.truth(seq, now, last_command.as_ref())).is_ok() {
                 truth_published += 1;
             }
         }
