@@ -206,9 +206,11 @@ impl Core {
         let b_s = self.stylus_ramp.value(now_ns, self.resume_ns);
         let b_r = if robot_fresh { self.robot_ramp.value(now_ns, self.resume_ns) } else { 0.0 };
         let q_s = std::array::from_fn(|i| self.held_q_s[i] + b_s * (target_q_s[i] - self.held_q_s[i]));
-        // b_r = 0 while the robot is stale: no driving blind, no robot-derived force.
-        eta = [eta[0] * b_s * b_r, eta[1] * b_s * b_r];
-        terms.f_e = terms.f_e.map(|f| f * b_s * b_r);
+        // b_r = 0 while the robot is stale: no driving blind, no robot-derived force. The smaller
+        // of the two, not their product, so η stays linear (rate ≤ 1/resume_ms) when both restart.
+        let b = b_s.min(b_r);
+        eta = [eta[0] * b, eta[1] * b];
+        terms.f_e = terms.f_e.map(|f| f * b);
 
         self.status = if !robot_fresh {
             MapperStatus::RobotStale

@@ -472,6 +472,25 @@ fn returning_robot_feedback_blends_the_base_back() {
 }
 
 #[test]
+fn both_inputs_back_together_blend_linearly() {
+    for case in [Case::S2, Case::C3] {
+        let mut sim = Sim::case(case);
+        let live = sim.settle(BUSY, MIDWAY);
+        sim.run(250, None, None);
+        assert_eq!(sim.last.unwrap().command.status, MapperStatus::StylusStale as u32);
+        // both back: the stylus ramp starts at once, the robot's with the first feedback sample;
+        // η follows the later of the two, never their product (which would step up to 2× as fast)
+        let mut outs = sim.run(RESUME_MS + 40, Some(BUSY), Some(MIDWAY));
+        let back = outs.iter().position(|o| o.command.status != MapperStatus::RobotStale as u32).unwrap();
+        assert!((1..10).contains(&back), "{back}");
+        let from = outs[back - 1];
+        assert_eq!(from.command.eta, [0.0; 2]);
+        let outs: Vec<_> = outs.drain(back..).collect();
+        check_blend(&outs, &from, live.command.eta, live.command.q_s, &format!("{case:?} both back"));
+    }
+}
+
+#[test]
 fn a_stylus_that_says_it_stops_or_failed_holds_at_once() {
     let mut sim = Sim::case(Case::S1);
     let live = sim.settle(BUSY, FAR);

@@ -135,6 +135,18 @@ impl Peer {
         c
     }
 
+    /// `count` ticks; returns every robot command teleopd sent from the one answering the first
+    /// tick's sample to the one answering the last, including those its deadline sent between
+    /// them (a stalled test leaves the stylus silent beyond it, and that must show).
+    fn ticks(&mut self, count: usize, feedback: bool) -> Vec<RobotCommand> {
+        let first = self.tick(feedback).seq;
+        let mut last = first;
+        for _ in 1..count {
+            last = self.tick(feedback).seq;
+        }
+        self.cmds.iter().map(|c| c.v).filter(|c| (first..=last).contains(&c.seq)).collect()
+    }
+
     /// Silence from the stylus for `d` (feedback goes on if `feedback`).
     fn silent(&mut self, d: Duration, feedback: bool) {
         let end = Instant::now() + d;
@@ -164,7 +176,7 @@ fn expected_eta() -> [f64; 2] {
 #[derive(Debug)]
 struct Disturbed(&'static str);
 
-/// Checks a resumption: starts from η = 0, η moves at most by its full value·Δt/300 ms between
+/// Checks a resumption, given every command teleopd sent meanwhile: starts from η = 0, η moves at most by its full value·Δt/300 ms between
 /// commands, resuming → running, ends at the live value.
 fn check_blend_back(cmds: &[RobotCommand], what: &str) -> Result<(), Disturbed> {
     let target = expected_eta();
@@ -345,8 +357,7 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
         }
         let stale_forces: Vec<_> = peer.forces[nf..].iter().filter(|f| f.v.status == MapperStatus::StylusStale as u32).collect();
         assert!(!stale_forces.is_empty() && stale_forces.iter().all(|f| f.v.f_e == [0.0; 3]));
-        let back: Vec<_> = (0..450).map(|_| peer.tick(true)).collect();
-        check_blend_back(&back, "stylus back")
+        check_blend_back(&peer.ticks(450, true), "stylus back")
     });
 
     // The feedback goes silent: after 200 ms no driving blind and no robot-derived force; then
@@ -379,8 +390,7 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
             return Err(Disturbed("stylus stale while the robot was stale"));
         }
         peer.last_fb = Instant::now() - Duration::from_secs(1);
-        let back: Vec<_> = (0..450).map(|_| peer.tick(true)).collect();
-        let back: Vec<_> = back.into_iter().skip_while(|c| status(c) == "robot_stale").collect();
+        let back: Vec<_> = peer.ticks(450, true).into_iter().skip_while(|c| status(c) == "robot_stale").collect();
         check_blend_back(&back, "feedback back")
     });
 
