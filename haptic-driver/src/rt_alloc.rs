@@ -3,27 +3,40 @@
 //! Why: iceoryx2 0.10 allocates a small reference-counted state for every sample a publisher
 //! loans (`SampleMutUninit::new` → `Rc::new`), one heap allocation per published stylus sample.
 //! malloc on the 1 kHz thread can take a lock or a page fault. The one real-time thread that
-//! calls [`enter_rt_thread`] gets small allocations from a pool allocated once at start-up
-//! ([`init_pool`]): O(1), no lock, no system call. Everything else goes to the wrapped
-//! allocator. A pool block freed on another thread goes back through a lock-free stack.
+//! calls [`enter_rt_thread`] gets allocations up to 4 KiB from two pools of fixed blocks
+//! allocated once at start-up ([`init_pool`]): O(1), no lock, no system call. Everything else
+//! goes to the wrapped allocator. A pool block freed on another thread goes back through a
+//! lock-free stack.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ptr::null_mut;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, Ordering};
 
-/// Largest allocation the pool serves, bytes (iceoryx2's per-sample state is ~48 bytes).
+/// Largest allocation the small pool serves, bytes (iceoryx2's per-sample state is ~48 bytes).
 pub const BLOCK: usize = 256;
-/// Blocks in the pool: far more than are ever live at once on the tick.
+/// Blocks in the small pool: far more than are ever live at once on the tick.
 pub const BLOCKS: usize = 4096;
+/// Largest allocation the large pool serves, bytes: iceoryx2's notifier builds a ~1 KiB list
+/// of listener channels when a listener (teleopd) connects while the loop runs.
+pub const LARGE_BLOCK: usize = 4096;
+pub const LARGE_BLOCKS: usize = 64;
 const BLOCK_ALIGN: usize = 64;
 
-static BASE: AtomicPtr<u8> = AtomicPtr::new(null_mut());
-static END: AtomicPtr<u8> = AtomicPtr::new(null_mut());
-/// free blocks, touched only by the owner thread
-static LOCAL: AtomicPtr<u8> = AtomicPtr::new(null_mut());
-/// blocks freed by other threads; the owner takes the whole stack at once (no ABA)
-static REMOTE: AtomicPtr<u8> = AtomicPtr::new(null_mut());
+/// One size class: a region of equal blocks with two free lists.
+struct Class {
+    block: usize,
+    blocks: usize,
+    base: AtomicPtr<u8>,
+    end: AtomicPtr<u8>,
+    /// free blocks, touched only by the owner thread
+    local: AtomicPtr<u8>,
+    /// blocks freed by other threads; the owner takes the whole stack at once (no ABA)
+    remote: AtomicPtr<u8>,
+}
+
+static SMALL: Class = Class::new(BLOCK, BLOCKS);
+static LARGE: Class = Class::new(LARGE_BLOCK, LARGE_BLOCKS);
 static CLAIMED: AtomicBool = AtomicBool::new(false);
 
 static POOL_ALLOCS: AtomicU64 = AtomicU64::new(0);
@@ -63,32 +76,93 @@ impl<A: GlobalAlloc> RtAlloc<A> {
     }
 }
 
-/// Allocates the pool (once; later calls do nothing). Call before the loop starts.
+/// Allocates the pools (once; later calls do nothing). Call before the loop starts.
 pub fn init_pool() {
-    if !BASE.load(Ordering::Acquire).is_null() {
-        return;
-    }
-    let layout = Layout::from_size_align(BLOCK * BLOCKS, BLOCK_ALIGN).expect("pool layout");
-    // SAFETY: a non-zero-size layout; the region lives for the whole process.
-    let base = unsafe { System.alloc(layout) };
-    assert!(!base.is_null(), "cannot allocate the real-time pool");
-    // Thread the free list through the blocks, touching each page now (no fault later).
-    let mut head = null_mut();
-    for i in (0..BLOCKS).rev() {
-        // SAFETY: block i lies inside the region; its first word holds the next pointer.
-        unsafe {
-            let b = base.add(i * BLOCK);
-            (b as *mut *mut u8).write(head);
-            head = b;
+    SMALL.init();
+    LARGE.init();
+}
+
+impl Class {
+    const fn new(block: usize, blocks: usize) -> Self {
+        Self {
+            block,
+            blocks,
+            base: AtomicPtr::new(null_mut()),
+            end: AtomicPtr::new(null_mut()),
+            local: AtomicPtr::new(null_mut()),
+            remote: AtomicPtr::new(null_mut()),
         }
     }
-    if BASE.compare_exchange(null_mut(), base, Ordering::AcqRel, Ordering::Acquire).is_ok() {
-        // SAFETY: one past the end of the region.
-        END.store(unsafe { base.add(BLOCK * BLOCKS) }, Ordering::Release);
-        LOCAL.store(head, Ordering::Release);
-    } else {
-        // SAFETY: lost a race with another init: give ours back.
-        unsafe { System.dealloc(base, layout) };
+
+    fn init(&self) {
+        if !self.base.load(Ordering::Acquire).is_null() {
+            return;
+        }
+        let layout = Layout::from_size_align(self.block * self.blocks, BLOCK_ALIGN).expect("pool layout");
+        // SAFETY: a non-zero-size layout; the region lives for the whole process.
+        let base = unsafe { System.alloc(layout) };
+        assert!(!base.is_null(), "cannot allocate the real-time pool");
+        // Thread the free list through the blocks, touching each page now (no fault later).
+        let mut head = null_mut();
+        for i in (0..self.blocks).rev() {
+            // SAFETY: block i lies inside the region; its first word holds the next pointer.
+            unsafe {
+                let b = base.add(i * self.block);
+                (b as *mut *mut u8).write(head);
+                head = b;
+            }
+        }
+        if self.base.compare_exchange(null_mut(), base, Ordering::AcqRel, Ordering::Acquire).is_ok() {
+            // SAFETY: one past the end of the region.
+            self.end.store(unsafe { base.add(self.block * self.blocks) }, Ordering::Release);
+            self.local.store(head, Ordering::Release);
+        } else {
+            // SAFETY: lost a race with another init: give ours back.
+            unsafe { System.dealloc(base, layout) };
+        }
+    }
+
+    fn contains(&self, p: *mut u8) -> bool {
+        let base = self.base.load(Ordering::Acquire);
+        !base.is_null() && p >= base && p < self.end.load(Ordering::Acquire)
+    }
+
+    /// Pops a block on the owner thread.
+    fn pop(&self) -> *mut u8 {
+        let mut head = self.local.load(Ordering::Relaxed);
+        if head.is_null() {
+            head = self.remote.swap(null_mut(), Ordering::Acquire);
+            if head.is_null() {
+                return null_mut();
+            }
+        }
+        // SAFETY: head is a free pool block whose first word is the next free block.
+        let next = unsafe { (head as *mut *mut u8).read() };
+        self.local.store(next, Ordering::Relaxed);
+        head
+    }
+
+    /// Gives a block of this class back: to the owner's list on the owner thread, else to the
+    /// remote stack.
+    ///
+    /// # Safety
+    /// `ptr` is a live block of this class, freed once.
+    unsafe fn push(&self, ptr: *mut u8, on_rt: bool) {
+        if on_rt {
+            // SAFETY: a pool block being freed: reuse its first word as the link.
+            unsafe { (ptr as *mut *mut u8).write(self.local.load(Ordering::Relaxed)) };
+            self.local.store(ptr, Ordering::Relaxed);
+            return;
+        }
+        let mut head = self.remote.load(Ordering::Relaxed);
+        loop {
+            // SAFETY: as above; only this thread writes the block until the CAS publishes it.
+            unsafe { (ptr as *mut *mut u8).write(head) };
+            match self.remote.compare_exchange_weak(head, ptr, Ordering::Release, Ordering::Relaxed) {
+                Ok(_) => break,
+                Err(h) => head = h,
+            }
+        }
     }
 }
 
@@ -105,34 +179,30 @@ pub fn enter_rt_thread() -> bool {
     true
 }
 
-fn in_pool(p: *mut u8) -> bool {
-    let base = BASE.load(Ordering::Acquire);
-    !base.is_null() && p >= base && p < END.load(Ordering::Acquire)
+/// Unmarks the calling thread when its loop is over, so the shutdown's allocations (the stats
+/// report, joining threads) are not counted as the real-time thread's. Blocks it still holds go
+/// back through the remote stack when freed.
+pub fn leave_rt_thread() {
+    if ON_RT.with(|f| f.replace(false)) {
+        CLAIMED.store(false, Ordering::Release);
+    }
 }
 
-/// Pops a block on the owner thread.
-fn pop() -> *mut u8 {
-    let mut head = LOCAL.load(Ordering::Relaxed);
-    if head.is_null() {
-        head = REMOTE.swap(null_mut(), Ordering::Acquire);
-        if head.is_null() {
-            return null_mut();
-        }
-    }
-    // SAFETY: head is a free pool block whose first word is the next free block.
-    let next = unsafe { (head as *mut *mut u8).read() };
-    LOCAL.store(next, Ordering::Relaxed);
-    head
+fn in_pool(p: *mut u8) -> bool {
+    SMALL.contains(p) || LARGE.contains(p)
 }
 
 unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if ON_RT.with(|f| f.get()) {
-            if layout.size() <= BLOCK && layout.align() <= BLOCK_ALIGN {
-                let b = pop();
-                if !b.is_null() {
-                    POOL_ALLOCS.fetch_add(1, Ordering::Relaxed);
-                    return b;
+            if layout.align() <= BLOCK_ALIGN {
+                let class = if layout.size() <= SMALL.block { &SMALL } else { &LARGE };
+                if layout.size() <= class.block {
+                    let b = class.pop();
+                    if !b.is_null() {
+                        POOL_ALLOCS.fetch_add(1, Ordering::Relaxed);
+                        return b;
+                    }
                 }
             }
             HEAP_ALLOCS_ON_RT.fetch_add(1, Ordering::Relaxed);
@@ -142,24 +212,16 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        if !in_pool(ptr) {
-            // SAFETY: not ours: it came from the inner allocator.
-            return unsafe { self.inner.dealloc(ptr, layout) };
-        }
-        if ON_RT.with(|f| f.get()) {
-            // SAFETY: a pool block being freed: reuse its first word as the link.
-            unsafe { (ptr as *mut *mut u8).write(LOCAL.load(Ordering::Relaxed)) };
-            LOCAL.store(ptr, Ordering::Relaxed);
+        let on_rt = ON_RT.with(|f| f.get());
+        if SMALL.contains(ptr) {
+            // SAFETY: a live small block, freed once (GlobalAlloc's contract).
+            unsafe { SMALL.push(ptr, on_rt) }
+        } else if LARGE.contains(ptr) {
+            // SAFETY: as above, a large block.
+            unsafe { LARGE.push(ptr, on_rt) }
         } else {
-            let mut head = REMOTE.load(Ordering::Relaxed);
-            loop {
-                // SAFETY: as above; only this thread writes the block until the CAS publishes it.
-                unsafe { (ptr as *mut *mut u8).write(head) };
-                match REMOTE.compare_exchange_weak(head, ptr, Ordering::Release, Ordering::Relaxed) {
-                    Ok(_) => break,
-                    Err(h) => head = h,
-                }
-            }
+            // SAFETY: not ours: it came from the inner allocator.
+            unsafe { self.inner.dealloc(ptr, layout) }
         }
     }
 
@@ -179,5 +241,54 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
             }
         }
         new
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The only test in this binary that marks a thread real-time (one per process).
+    #[test]
+    fn the_rt_thread_is_served_by_size_class_and_unmarked_at_the_end() {
+        std::thread::spawn(|| {
+            let a = RtAlloc::system();
+            let lay = |n| Layout::from_size_align(n, 8).unwrap();
+            init_pool();
+            assert!(enter_rt_thread());
+            let before = stats();
+            // SAFETY: non-zero layouts; each block is freed once with its layout.
+            unsafe {
+                let small = a.alloc(lay(48));
+                let large = a.alloc(lay(960));
+                let huge = a.alloc(lay(8192));
+                assert!(SMALL.contains(small) && LARGE.contains(large) && !in_pool(huge));
+                let mid = stats();
+                assert_eq!((mid.pool_allocs - before.pool_allocs, mid.heap_allocs_on_rt - before.heap_allocs_on_rt), (2, 1));
+                // freed on the thread: the next allocation of the class gets the block back
+                a.dealloc(large, lay(960));
+                assert_eq!(a.alloc(lay(1000)), large);
+                a.dealloc(large, lay(1000));
+                // freed elsewhere: through the remote stack, not lost
+                let p = small as usize;
+                std::thread::spawn(move || RtAlloc::system().dealloc(p as *mut u8, lay(48))).join().unwrap();
+                let again = (0..BLOCKS).map(|_| a.alloc(lay(16))).collect::<Vec<_>>();
+                assert!(again.contains(&small), "a block freed on another thread comes back");
+                for b in again {
+                    a.dealloc(b, lay(16));
+                }
+                a.dealloc(huge, lay(8192));
+                leave_rt_thread();
+                let after = stats();
+                let heap = a.alloc(lay(48));
+                assert!(!in_pool(heap), "after leave_rt_thread the heap serves");
+                assert_eq!(stats(), after, "and nothing is counted");
+                a.dealloc(heap, lay(48));
+            }
+            assert!(enter_rt_thread(), "the mark can be taken again");
+            leave_rt_thread();
+        })
+        .join()
+        .unwrap();
     }
 }

@@ -75,6 +75,11 @@ fn run_once(prefix: &str) {
     }
     let h = stack.stats("haptic-driver");
     assert!(h["services"]["force"]["received"].as_u64().unwrap() > 0);
+    // iceoryx2 asks for a block per published sample; on the loop thread the pool serves it
+    // and nothing reaches the heap (the shutdown's report is no longer the loop thread's)
+    let ticks = h["haptic_loop"]["ticks"].as_u64().unwrap();
+    assert!(h["rt_pool"]["pool_allocs"].as_u64().unwrap() >= ticks, "{}", h["rt_pool"]);
+    assert_eq!(h["rt_pool"]["heap_allocs_on_rt"].as_u64(), Some(0), "{}", h["rt_pool"]);
     let t = stack.stats("teleopd");
     assert!(t["services"]["stylus"]["received"].as_u64().unwrap() > 0);
     assert!(t["services"]["robot_feedback"]["received"].as_u64().unwrap() > 0);

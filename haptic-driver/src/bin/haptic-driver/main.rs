@@ -264,8 +264,9 @@ fn probe(cfg: &HapticConfig, json: bool) -> i32 {
 }
 
 /// The mock backends' clock: one tick per period, deadlines by `rt::sleep_until`. Returns the
-/// device error that stopped it, if one did; the force is zero on return.
-fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_start: u64, t_end: Option<u64>) -> Option<DeviceError> {
+/// device error that stopped it, if one did; the force is zero on return. `skipped` counts the
+/// deadlines given up because a tick ran late (so ticks + skipped = the periods that passed).
+fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_start: u64, t_end: Option<u64>, skipped: &mut u64) -> Option<DeviceError> {
     haptic_driver::rt_alloc::enter_rt_thread();
     let mut next = t_start;
     tick.last_tick = t_start;
@@ -273,9 +274,15 @@ fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_star
     while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
         next += period;
         rt::sleep_until(next);
-        let t0 = shm_types::now_ns();
+        let mut t0 = shm_types::now_ns();
+        // Woken early by a signal: sleep the rest of this period (skipping it would lose a tick),
+        // unless the signal asked us to stop.
+        while t0 < next && !process::stop_requested() {
+            rt::sleep_until(next);
+            t0 = shm_types::now_ns();
+        }
         if t0 < next {
-            continue; // woken early by a signal
+            continue;
         }
         let reading = match device.read((t0 - t_start) as f64 * 1e-9) {
             Ok(r) => r,
@@ -292,10 +299,13 @@ fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_star
         // Skip the deadlines already missed instead of bursting to catch up.
         let t1 = shm_types::now_ns();
         if t1 > next + period {
-            next = t1 - (t1 - next) % period;
+            let caught_up = t1 - (t1 - next) % period;
+            *skipped += (caught_up - next) / period;
+            next = caught_up;
         }
     }
     let _ = device.write_force([0.0; 3]);
+    haptic_driver::rt_alloc::leave_rt_thread();
     device_error
 }
 
@@ -396,11 +406,12 @@ fn run(
     let t_start = shm_types::now_ns();
     let t_end = seconds.map(|s| t_start + (s * 1e9) as u64);
     let mut device_error = None;
+    let mut skipped_periods = 0;
     match &mut backend {
-        Backend::Mock(device) => device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end),
+        Backend::Mock(device) => device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end, &mut skipped_periods),
         Backend::Operated(device) => {
             device.source.t_start_ns = t_start;
-            device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end);
+            device_error = mock_loop(device.as_mut(), &mut tick, cfg.period_ns(), t_start, t_end, &mut skipped_periods);
         }
         Backend::Hd(dev) => {
             // The device's own servo thread is the clock: each callback is one tick.
@@ -443,6 +454,8 @@ fn run(
                 "force": forces.counts(),
             },
             "haptic_loop": summary,
+            // mock clock only; the device's servo thread keeps its own
+            "skipped_periods": skipped_periods,
             "realtime": rt,
             "rt_pool": haptic_driver::rt_alloc::stats(),
             "send_errors": send_errors,
