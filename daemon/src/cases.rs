@@ -18,6 +18,16 @@ pub enum Switching {
     Manual,
 }
 
+impl Switching {
+    /// What the simulated operator is told of the case: whether to press the mode button.
+    pub fn operator(self) -> haptic_driver::operator::Switching {
+        match self {
+            Switching::Manual => haptic_driver::operator::Switching::Manual,
+            Switching::Automatic => haptic_driver::operator::Switching::Automatic,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MappingKind {
@@ -83,6 +93,34 @@ impl Case {
         }
     }
 
+    /// S1 is C1 and S2 is C5 (the same configurations): the other name, if the case has one.
+    pub fn alias(self) -> Option<Case> {
+        match self {
+            Case::S1 => Some(Case::C1),
+            Case::C1 => Some(Case::S1),
+            Case::S2 => Some(Case::C5),
+            Case::C5 => Some(Case::S2),
+            _ => None,
+        }
+    }
+
+    /// The name the paper's comparison uses: S1 or S2 where the case is one, else its C name.
+    pub fn system(self) -> Case {
+        match self {
+            Case::C1 => Case::S1,
+            Case::C5 => Case::S2,
+            c => c,
+        }
+    }
+
+    /// The name, then its alias in brackets: "S1 (C1)", "C5 (S2)", "C3".
+    pub fn label(self) -> String {
+        match self.alias() {
+            Some(a) => format!("{} ({})", self.name(), a.name()),
+            None => self.name().into(),
+        }
+    }
+
     /// The name a configuration corresponds to (C-numbers; S1/S2 are C1/C5).
     pub fn of(cfg: &CaseConfig) -> Case {
         [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5]
@@ -138,6 +176,19 @@ impl SupervisionConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn s1_is_c1_and_s2_is_c5_by_every_name() {
+        assert_eq!(Case::C1.label(), "C1 (S1)");
+        assert_eq!(Case::S2.label(), "S2 (C5)");
+        assert_eq!(Case::C3.label(), "C3");
+        for c in Case::ALL {
+            assert_eq!(c.config(), c.system().config(), "{c:?}");
+            assert_eq!(c.alias().map(|a| a.config()).unwrap_or(c.config()), c.config());
+            assert_eq!(Case::of(&c.config()).system(), c.system());
+        }
+        assert_eq!(Case::C5.system(), Case::S2);
+    }
 
     #[test]
     fn cases_follow_spec_section_6() {

@@ -9,7 +9,7 @@ use crate::core::Core;
 use crate::stack::StackConfig;
 use crate::task::{TaskMonitor, TaskSummary};
 use haptic_driver::device::{HapticDevice, MockDevice};
-use haptic_driver::operator::{Operator, Switching};
+use haptic_driver::operator::Operator;
 use haptic_driver::pipeline::Pipeline;
 use robot_proxy::driver::RobotDriver;
 use robot_proxy::proxy::{Proxy, ProxyLimits};
@@ -25,14 +25,6 @@ pub struct LockstepRun {
     pub presses: [u64; 2],
 }
 
-/// The operator's idea of the case's switching.
-pub fn switching_of(stack: &StackConfig) -> Switching {
-    match stack.mapping.case.switching {
-        crate::cases::Switching::Manual => Switching::Manual,
-        crate::cases::Switching::Automatic => Switching::Automatic,
-    }
-}
-
 /// Runs the task of `world` with the case in `stack.mapping.case` until it completes or
 /// `max_seconds` of simulated time pass.
 pub fn run_task(stack: &StackConfig, world: World, max_seconds: f64) -> Result<LockstepRun, String> {
@@ -44,7 +36,7 @@ pub fn run_task(stack: &StackConfig, world: World, max_seconds: f64) -> Result<L
     let mut proxy = Proxy::new(r.youbot.clone(), limits);
     let mut core = Core::new(stack);
     let h = &stack.haptic;
-    let op = Operator::new(h.operator.clone(), h.omni.clone(), switching_of(stack));
+    let op = Operator::new(h.operator.clone(), h.omni.clone(), stack.mapping.case.switching.operator());
     let mut device = MockDevice::new(op, h.nominal_max_force_n);
     let mut pipe = Pipeline::new(h, h.nominal_max_force_n);
 

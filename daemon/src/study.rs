@@ -617,11 +617,7 @@ pub fn group_of(case: Case) -> Case {
 
 /// "C1 (S1)", "C2", …, "C5 (S2)".
 pub fn group_label(group: Case) -> String {
-    match group {
-        Case::C1 | Case::S1 => "C1 (S1)".into(),
-        Case::C5 | Case::S2 => "C5 (S2)".into(),
-        c => c.name().into(),
-    }
+    Case::of(&group.config()).label()
 }
 
 /// Per-case figures over all participants.

@@ -144,6 +144,16 @@ pub enum Switching {
     Automatic,
 }
 
+impl Switching {
+    /// As `haptic-driver run --operator` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Switching::Manual => "manual",
+            Switching::Automatic => "automatic",
+        }
+    }
+}
+
 /// What the operator is doing, for logs and tests.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {

@@ -12,7 +12,7 @@ mod study;
 mod task_report;
 
 use clap::{Parser, Subcommand, ValueEnum};
-use daemon::cases::{Case, CaseConfig};
+use daemon::cases::Case;
 use daemon::stack::StackConfig;
 use shm_types::process::{self, exit};
 use std::path::{Path, PathBuf};
@@ -158,13 +158,6 @@ fn parse_case(s: &str) -> Result<Case, String> {
 
 /// The name a case configuration is shown by: the paper's S1 and S2 for those two, C2..C4
 /// otherwise (S1 = C1, S2 = C5).
-fn case_label(c: &CaseConfig) -> &'static str {
-    match Case::of(c) {
-        Case::C1 => Case::S1.name(),
-        Case::C5 => Case::S2.name(),
-        other => other.name(),
-    }
-}
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum StylusArg {
@@ -247,10 +240,7 @@ fn main() {
                 }
                 let mut haptic_args = vec!["--allow-non-rt".to_string()];
                 if operator {
-                    let switching = match cfg.mapping.case.switching {
-                        daemon::cases::Switching::Manual => "manual",
-                        daemon::cases::Switching::Automatic => "automatic",
-                    };
+                    let switching = cfg.mapping.case.switching.operator().name();
                     haptic_args.extend(["--device".into(), "mock".into(), "--operator".into(), switching.into()]);
                 }
                 demo::run(demo::DemoArgs {
@@ -304,7 +294,7 @@ fn main() {
 fn load_case(common: &Common, case: Option<Case>) -> Result<(StackConfig, String), i32> {
     let mut cfg = load(common)?;
     let Some(case) = case else {
-        let label = case_label(&cfg.mapping.case).to_string();
+        let label = Case::of(&cfg.mapping.case).system().name().to_string();
         return Ok((cfg, label));
     };
     cfg.mapping.case = case.config();

@@ -25,13 +25,6 @@ fn default_worlds() -> Vec<PathBuf> {
     ["default", "narrow", "far"].iter().map(|w| PathBuf::from(format!("config/worlds/{w}.toml"))).collect()
 }
 
-fn label(c: Case) -> &'static str {
-    match Case::of(&c.config()) {
-        Case::C1 => "S1 (C1)",
-        Case::C5 => "S2 (C5)",
-        other => other.name(),
-    }
-}
 
 fn run_real(args: &Args, case: Case, world: &PathBuf) -> Result<TaskSummary> {
     let tmp = std::env::temp_dir().join(format!("teleop-task-{}-{}.json", std::process::id(), case.name()));
@@ -86,7 +79,7 @@ pub fn run(mut args: Args) -> Result<i32> {
             writeln!(
                 md,
                 "| {name} | {} | {} | {t} | {} | {} | {:.3} | {:.2} |",
-                label(case),
+                Case::of(&case.config()).system().label(),
                 if summary.completed { "yes" } else { "no" },
                 summary.mode_switches,
                 summary.collisions,

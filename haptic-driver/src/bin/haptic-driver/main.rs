@@ -110,6 +110,28 @@ enum OperatorArg {
     Automatic,
 }
 
+impl OperatorArg {
+    fn switching(self) -> Switching {
+        match self {
+            OperatorArg::Manual => Switching::Manual,
+            OperatorArg::Automatic => Switching::Automatic,
+        }
+    }
+}
+
+#[cfg(test)]
+mod cli_tests {
+    use super::*;
+
+    /// teleopd passes `Switching::name()` as `--operator`: the CLI must read it back.
+    #[test]
+    fn operator_names_round_trip() {
+        for s in [Switching::Manual, Switching::Automatic] {
+            assert_eq!(OperatorArg::from_str(s.name(), false).map(OperatorArg::switching), Ok(s));
+        }
+    }
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum EvalKind {
     Fk,
@@ -180,10 +202,7 @@ fn main() {
                         cfg.script = s.display().to_string();
                     }
                     cfg.script_loop |= looped;
-                    let switching = operator.map(|o| match o {
-                        OperatorArg::Manual => Switching::Manual,
-                        OperatorArg::Automatic => Switching::Automatic,
-                    });
+                    let switching = operator.map(OperatorArg::switching);
                     if switching.is_some() && cfg.device != DeviceKind::Mock {
                         eprintln!(
                             "haptic-driver: --operator needs the mock device (haptic.device = \"mock\" or --device mock): \
