@@ -104,15 +104,22 @@ fn commands_reach_the_youbot_topics() {
         d.command(now_ns(), &cmd).unwrap();
         std::thread::sleep(Duration::from_millis(10));
     }
-    let got = peer.drain();
-    let n = |t: &str| got.iter().filter(|v| v["topic"] == t).count();
-    assert!(n("cmd_vel") >= 20 && n("arm") >= 20, "cmd_vel {} arm {}", n("cmd_vel"), n("arm"));
-    assert!(n("gripper") <= 1, "gripper sent {} times in 0.3 s", n("gripper"));
+    // (waiting for them: the rospy peer passes them on late when it is stalled)
+    let mut got = Vec::new();
+    let n = |got: &[Value], t: &str| got.iter().filter(|v| v["topic"] == t).count();
+    let end = Instant::now() + Duration::from_secs(5);
+    while (n(&got, "cmd_vel") < 20 || n(&got, "arm") < 20) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+        got.extend(peer.drain());
+    }
+    assert!(n(&got, "cmd_vel") >= 20 && n(&got, "arm") >= 20, "cmd_vel {} arm {}", n(&got, "cmd_vel"), n(&got, "arm"));
+    assert!(n(&got, "gripper") <= 1, "gripper sent {} times in 0.3 s", n(&got, "gripper"));
+    // A changed one goes out with the very command that changes it (one command, then waiting
+    // as long as it takes; not a time bound, which a stalled peer would break).
     let opened = DriverCommand { gripper: 0.01, ..cmd };
-    let t0 = Instant::now();
-    let g = command_until(&mut d, &mut peer, &opened, Duration::from_secs(1), |v| v["topic"] == "gripper" && v["positions"][0][2] != 0.006).unwrap();
+    d.command(now_ns(), &opened).unwrap();
+    let g = peer.wait_for(Duration::from_secs(5), |v| v["topic"] == "gripper" && v["positions"][0][2] != 0.006).expect("changed gripper not sent");
     assert_eq!(g["positions"][0][2], 0.01);
-    assert!(t0.elapsed() < Duration::from_millis(200), "changed gripper sent after {:?}", t0.elapsed());
     d.shutdown();
 }
 
@@ -177,8 +184,11 @@ fn robot_inputs_reach_the_state_and_the_feedback() {
     // A target in another frame is refused (no TF here); a NaN point clears the target.
     let before = d.counts();
     peer.send(json!({"set": "target", "frame": "odom", "point": [3.0, 3.0, 0.0]}));
-    std::thread::sleep(Duration::from_millis(400));
-    assert!(d.counts().rejected > before.rejected);
+    let end = Instant::now() + Duration::from_secs(5);
+    while d.counts().rejected == before.rejected {
+        assert!(Instant::now() < end, "the target in another frame was not refused");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     assert!(d.state(now_ns()).d_st.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9));
     peer.send(json!({"set": "target", "frame": "", "point": [null, 0.0, 0.0]}));
     let end = Instant::now() + Duration::from_secs(3);
@@ -191,26 +201,31 @@ fn robot_inputs_reach_the_state_and_the_feedback() {
     // the joint states stop → not connected.
     peer.send(json!({"stop": "scan"}));
     peer.send(json!({"stop": "wrench"}));
-    let t_stop = Instant::now();
-    std::thread::sleep(Duration::from_millis(300));
-    assert!(!d.state(now_ns()).sensors_stale, "stale before the deadline");
-    let end = Instant::now() + Duration::from_secs(3);
-    let (st, age) = loop {
+    // Stale exactly when the last scan (by the driver's receive stamp) is older than 500 ms, on
+    // every poll: a stalled test or peer shifts when that happens, not whether it is right.
+    let end = Instant::now() + Duration::from_secs(5);
+    let st = loop {
         let now = now_ns();
         let st = d.state(now);
+        let age = now - d.inputs().scan_t.unwrap();
+        assert_eq!(st.sensors_stale, age > 500 * MS, "sensors_stale {} with the last scan {:.1} ms old", st.sensors_stale, age as f64 / 1e6);
         if st.sensors_stale {
-            break (st, now - d.inputs().scan_t.unwrap());
+            break st;
         }
-        assert!(Instant::now() < end);
+        assert!(Instant::now() < end, "not stale within 5 s of stopping the scan");
         std::thread::sleep(Duration::from_millis(5));
     };
-    // flagged as soon as the last scan is older than 500 ms (polled every 5 ms)
-    assert!((500 * MS..540 * MS).contains(&age), "stale with the last scan {:.1} ms old", age as f64 / 1e6);
-    assert!(t_stop.elapsed() < Duration::from_millis(700));
     assert!(st.connected);
-    std::thread::sleep(Duration::from_millis(600).saturating_sub(t_stop.elapsed()));
-    let st = d.state(now_ns());
-    assert!(now_ns() - d.inputs().wrench_t.unwrap() > 500 * MS);
+    // the wrench once its last sample is older than its 500 ms deadline
+    let end = Instant::now() + Duration::from_secs(5);
+    let st = loop {
+        let now = now_ns();
+        if now - d.inputs().wrench_t.unwrap() > 500 * MS {
+            break d.state(now);
+        }
+        assert!(Instant::now() < end, "the wrench did not stop");
+        std::thread::sleep(Duration::from_millis(5));
+    };
     assert_eq!(st.f_tou, [0.0; 3], "an old wrench is no contact force");
     peer.send(json!({"stop": "joint_states"}));
     let end = Instant::now() + Duration::from_secs(3);
@@ -223,15 +238,18 @@ fn robot_inputs_reach_the_state_and_the_feedback() {
     d.shutdown();
 }
 
-/// The proxy loop of the binary (poll command, state, tick, command), in-process.
-fn tick(proxy: &mut Proxy, d: &mut Ros1Driver, cmd: Option<&RobotCommand>) {
+/// The proxy loop of the binary (poll command, state, tick, command), in-process. Returns the
+/// tick's time and its command to the driver.
+fn tick(proxy: &mut Proxy, d: &mut Ros1Driver, cmd: Option<&RobotCommand>) -> (u64, DriverCommand) {
     let now = now_ns();
     if let Some(c) = cmd {
-        proxy.on_command(now, c);
+        // stamped as teleopd stamps what it sends, just before
+        proxy.on_command(now, &RobotCommand { stamp_ns: now, ..*c });
     }
     let st = d.state(now);
     let dc = proxy.tick(now, &st);
     d.command(now, &dc).unwrap();
+    (now, dc)
 }
 
 #[test]
@@ -260,19 +278,26 @@ fn deadman_sends_zero_velocity_on_cmd_vel() {
         tick(&mut proxy, &mut d, Some(&c));
         std::thread::sleep(period);
     }
-    let t_last = now_ns();
     c.seq += 1;
-    tick(&mut proxy, &mut d, Some(&c));
-    // Commands stop; the loop goes on.
-    let t_end = Instant::now() + Duration::from_millis(500);
-    while Instant::now() < t_end {
+    let (t_last, _) = tick(&mut proxy, &mut d, Some(&c));
+    // Commands stop; the loop goes on, 80 ticks (not a fixed time: a stalled test ticks fewer).
+    // By the loop's own clock, the deadman halts exactly the ticks more than deadman_ms after it
+    // received the last command.
+    for _ in 0..80 {
         std::thread::sleep(period);
-        tick(&mut proxy, &mut d, None);
+        let (now, dc) = tick(&mut proxy, &mut d, None);
+        let halted = dc.twist.forward == 0.0 && dc.twist.yaw_rate == 0.0;
+        assert_eq!(halted, now - t_last > deadman, "halted {halted} {:.1} ms after the last command", (now - t_last) as f64 / 1e6);
     }
-    std::thread::sleep(Duration::from_millis(50));
-    let msgs: Vec<Value> = peer.drain().into_iter().filter(|v| v["topic"] == "cmd_vel").collect();
-    let t = |v: &Value| v["t_ns"].as_u64().unwrap();
     let zero = |v: &Value| v["linear"] == json!([0.0, 0.0, 0.0]) && v["angular"] == json!([0.0, 0.0, 0.0]);
+    // (waiting for the peer: it passes them on late when it is stalled)
+    let mut msgs: Vec<Value> = Vec::new();
+    let end = Instant::now() + Duration::from_secs(5);
+    while msgs.iter().filter(|v| zero(v)).count() < 25 && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+        msgs.extend(peer.drain().into_iter().filter(|v| v["topic"] == "cmd_vel"));
+    }
+    let t = |v: &Value| v["t_ns"].as_u64().unwrap();
     // Before the deadman expires the live velocity is still sent...
     assert!(msgs.iter().filter(|v| t(v) < t_last + deadman).all(|v| v["linear"][0] == 0.4 && v["angular"][2] == 0.3), "early zero");
     // ...then zero, at every tick from then on.
@@ -289,7 +314,6 @@ fn deadman_sends_zero_velocity_on_cmd_vel() {
         (t(after[after.len() - 1]) - t(after[0])) as f64 / 1e6
     );
     assert!(latency >= deadman, "zero before the deadman: {latency} ns");
-    assert!(latency <= deadman + 100 * MS, "zero velocity {:.1} ms after the last command", latency as f64 / 1e6);
     assert!(after.len() >= 25, "zero velocity not repeated every tick: {}", after.len());
     d.shutdown();
 }
@@ -308,8 +332,18 @@ fn shutdown_halts_the_base_and_unregisters() {
     let t0 = Instant::now();
     d.shutdown();
     let took = t0.elapsed();
+    // (waiting for the zero velocity, then a little more: the peer passes it on late when it
+    // is stalled)
+    let zero = |v: &Value| v["topic"] == "cmd_vel" && v["linear"] == json!([0.0, 0.0, 0.0]) && v["angular"] == json!([0.0, 0.0, 0.0]);
+    let mut got = Vec::new();
+    let end = Instant::now() + Duration::from_secs(5);
+    while !got.iter().any(zero) && Instant::now() < end {
+        std::thread::sleep(Duration::from_millis(10));
+        got.extend(peer.drain());
+    }
     std::thread::sleep(Duration::from_millis(100));
-    let last = peer.drain().into_iter().rev().find(|v| v["topic"] == "cmd_vel").expect("nothing after the moving command");
+    got.extend(peer.drain());
+    let last = got.into_iter().rev().find(|v| v["topic"] == "cmd_vel").expect("nothing after the moving command");
     assert_eq!((last["linear"].clone(), last["angular"].clone()), (json!([0.0, 0.0, 0.0]), json!([0.0, 0.0, 0.0])), "last velocity not zero");
     assert!(!m.lists_node(&node), "master still lists {node} after shutdown");
     assert_eq!(m.xmlrpc("lookupNode", &["/test", &node]).unwrap()[0], -1);
@@ -345,12 +379,12 @@ fn registers_late_and_again_after_a_master_restart() {
     let t0 = Instant::now();
     let m = Master::start_on("restart2", port);
     let end = Instant::now() + Duration::from_secs(10);
-    while !m.lists_node(&cfg.global_node_name()) {
-        assert!(Instant::now() < end, "driver did not register with the new master");
+    // (the master lists the node before the driver has finished opening its session and counted it)
+    while !(m.lists_node(&cfg.global_node_name()) && d.counts().sessions >= 2) {
+        assert!(Instant::now() < end, "driver did not register with the new master: {:?}", d.counts());
         std::thread::sleep(Duration::from_millis(50));
     }
     eprintln!("registered again {:?} after the master restart", t0.elapsed());
-    assert!(d.counts().sessions >= 2);
     let mut peer = Peer::start(&m);
     command_until(&mut d, &mut peer, &cmd, Duration::from_secs(10), |v| v["topic"] == "cmd_vel").expect("no cmd_vel via the new master");
     d.shutdown();

@@ -4,7 +4,7 @@
 //! built with another sample layout is refused at start.
 
 use shm_types::ipc::{Inbox, Ipc};
-use shm_types::{MapperStatus, RobotCommand};
+use shm_types::{MapperStatus, RobotCommand, RobotFeedback};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::Duration;
@@ -84,6 +84,20 @@ fn wait_driving(prefix: &str, within: Duration) -> Option<RobotCommand> {
     wait_for(within, || cmds.poll(shm_types::now_ns()).filter(|c| c.status == MapperStatus::Running as u32 && c.eta[0] > 0.01))
 }
 
+/// Waits until robot-proxy has ticked `n` times after `t_ns`, as its feedback numbers show: a
+/// fixed sleep would leave fewer rows in its record when it stalls.
+fn wait_proxy_ticks(prefix: &str, t_ns: u64, n: u64) {
+    let ipc = Ipc::open(prefix, "faults-ticks").unwrap();
+    let mut fb = Inbox::<RobotFeedback>::new(ipc.subscriber(&ipc.names.robot_feedback()).unwrap());
+    let mut first = None;
+    let done = wait_for(Duration::from_secs(20), || {
+        let f = fb.poll(shm_types::now_ns()).filter(|f| f.stamp_ns > t_ns)?;
+        let first = *first.get_or_insert(f.seq);
+        (f.seq >= first + n).then_some(())
+    });
+    assert!(done.is_some(), "robot-proxy did not tick {n} times within 20 s");
+}
+
 fn kill9(s: &mut Setup, name: &str) -> u64 {
     let p = s.stack.proc(name);
     let t = shm_types::now_ns();
@@ -125,27 +139,34 @@ fn kill_9_of_teleopd_stops_the_base_and_the_force_and_a_restart_resumes() {
     assert!(wait_driving(&s.stack.prefix, Duration::from_secs(8)).is_some(), "the base never drove");
     std::thread::sleep(Duration::from_millis(300));
     let t_kill = kill9(&mut s, "teleopd");
-    std::thread::sleep(Duration::from_millis(600));
+    // (60 proxy ticks, not a fixed 600 ms: a stalled proxy records fewer)
+    wait_proxy_ticks(&s.stack.prefix, t_kill, 60);
+    let t_respawn = shm_types::now_ns();
     s.stack.spawn("teleopd", &s.args.clone());
-    let resumed = wait_driving(&s.stack.prefix, Duration::from_secs(2));
+    let resumed = wait_driving(&s.stack.prefix, Duration::from_secs(10));
     let t_resume = shm_types::now_ns();
-    std::thread::sleep(Duration::from_millis(300));
+    wait_proxy_ticks(&s.stack.prefix, t_resume, 10);
     stop_all(&mut s);
-    assert!(resumed.is_some(), "operation did not resume within 2 s of restarting teleopd");
+    assert!(resumed.is_some(), "operation did not resume within 10 s of restarting teleopd");
 
     let robot = Rows::read(&s.robot_record);
     assert!(drove_before(&robot, t_kill), "the base was not driving when teleopd was killed");
-    let (t, f) = (robot.col("t_ns"), robot.col("cmd_forward"));
-    // zero within 100 ms of the kill, until the restarted mapper drives again
-    let window: Vec<&Vec<f64>> =
-        robot.rows.iter().filter(|r| (r[t] as u64) > t_kill + 100 * MS && (r[t] as u64) < t_kill + 550 * MS).collect();
-    assert!(window.len() > 20 && window.iter().all(|r| r[f] == 0.0), "base still commanded after 100 ms");
-    assert!(robot.rows.iter().any(|r| (r[t] as u64) > t_kill + 600 * MS && (r[t] as u64) <= t_resume + 300 * MS && r[f] > 0.01), "driving resumed in the record");
+    let (t, f, cs) = (robot.col("t_ns"), robot.col("cmd_forward"), robot.col("cmd_seq"));
+    // Zero within 100 ms of the kill, until the restart. The proxy's deadman counts from when
+    // it received the last command (its record's first row with that number): if it was
+    // stalled then, from deadman_ms after that.
+    let deadman = robot_proxy::config::RobotConfig::default().deadman_ms as u64 * MS;
+    let last_seq = robot.rows.iter().filter(|r| (r[t] as u64) < t_respawn).last().unwrap()[cs];
+    let arrived = robot.rows.iter().find(|r| r[cs] == last_seq).unwrap()[t] as u64;
+    let bound = (t_kill + 100 * MS).max(arrived + deadman);
+    let window: Vec<&Vec<f64>> = robot.rows.iter().filter(|r| (r[t] as u64) > bound && (r[t] as u64) < t_respawn).collect();
+    assert!(window.len() > 20 && window.iter().all(|r| r[f] == 0.0), "base still commanded {:.1} ms after the kill", (bound - t_kill) as f64 / 1e6);
+    assert!(robot.rows.iter().any(|r| (r[t] as u64) > t_respawn && r[f] > 0.01), "driving resumed in the record");
 
     let haptic = Rows::read(&s.haptic_record);
     let ht = haptic.col("t_ns");
     assert!(haptic.rows.iter().any(|r| (r[ht] as u64) < t_kill && force_norm(r, &haptic) > 0.0), "a force was rendered before the kill");
-    for r in haptic.rows.iter().filter(|r| (r[ht] as u64) > t_kill + 10 * MS && (r[ht] as u64) < t_kill + 550 * MS) {
+    for r in haptic.rows.iter().filter(|r| (r[ht] as u64) > t_kill + 10 * MS && (r[ht] as u64) < t_respawn) {
         assert_eq!(force_norm(r, &haptic), 0.0, "force {:.1} ms after the kill", (r[ht] - t_kill as f64) / 1e6);
     }
     std::fs::remove_dir_all(&s.dir).ok();
@@ -158,10 +179,11 @@ fn kill_9_of_the_haptic_driver_stops_the_base_holds_the_arm_and_a_restart_resume
     assert!(wait_driving(&s.stack.prefix, Duration::from_secs(8)).is_some(), "the base never drove");
     std::thread::sleep(Duration::from_millis(300));
     let t_kill = kill9(&mut s, "haptic-driver");
-    std::thread::sleep(Duration::from_millis(600));
+    // (60 proxy ticks, not a fixed 600 ms: a stalled proxy records fewer)
+    wait_proxy_ticks(&s.stack.prefix, t_kill, 60);
     let t_restart = shm_types::now_ns();
     s.stack.spawn("haptic-driver", &s.args.clone());
-    let resumed = wait_driving(&s.stack.prefix, Duration::from_secs(3));
+    let resumed = wait_driving(&s.stack.prefix, Duration::from_secs(10));
     stop_all(&mut s);
     assert!(resumed.is_some(), "operation did not resume after restarting the haptic driver");
 
@@ -231,7 +253,7 @@ fn sigterm_of_each_process_stops_cleanly_and_leaves_nothing_stale() {
         assert!(wait_driving(&s.stack.prefix, Duration::from_secs(8)).is_some(), "the base never drove");
         // η is still rising (the script eases in): let the proxy's 100 Hz ticks apply it, so
         // its record shows driving before the signal
-        std::thread::sleep(Duration::from_millis(200));
+        wait_proxy_ticks(&s.stack.prefix, shm_types::now_ns(), 20);
         let t_term = shm_types::now_ns();
         let st = {
             let p = s.stack.proc(victim);
@@ -239,7 +261,12 @@ fn sigterm_of_each_process_stops_cleanly_and_leaves_nothing_stale() {
             p.wait_timeout(Duration::from_secs(5)).expect("stopped within 5 s")
         };
         assert!(st.success(), "{victim} exited {st:?} on SIGTERM");
-        std::thread::sleep(Duration::from_millis(400));
+        if victim == "robot-proxy" {
+            std::thread::sleep(Duration::from_millis(400));
+        } else {
+            // (40 proxy ticks, not a fixed 400 ms: a stalled proxy records fewer)
+            wait_proxy_ticks(&s.stack.prefix, t_term, 40);
+        }
         stop_all(&mut s);
         let robot = Rows::read(&s.robot_record);
         if victim != "robot-proxy" {

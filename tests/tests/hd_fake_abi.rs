@@ -436,8 +436,12 @@ fn case_main(hd: &Hd) {
         assert!(t.elapsed() < Duration::from_secs(10), "servo callback stuck at frame {}", servo.frames.load(Ordering::Relaxed));
         std::thread::sleep(Duration::from_millis(5));
     }
-    std::thread::sleep(Duration::from_millis(5));
-    assert_eq!(unsafe { (hd.wait_for_completion)(high, HD_WAIT_CHECK_STATUS) }, 0, "DONE unschedules");
+    // DONE unschedules (once the servo thread is through its tick: waiting, as it may be stalled)
+    let t = Instant::now();
+    while unsafe { (hd.wait_for_completion)(high, HD_WAIT_CHECK_STATUS) } != 0 {
+        assert!(t.elapsed() < Duration::from_secs(10), "DONE did not unschedule");
+        std::thread::sleep(Duration::from_millis(1));
+    }
     assert_eq!(unsafe { (hd.wait_for_completion)(low, HD_WAIT_CHECK_STATUS) }, 1);
     unsafe { (hd.unschedule)(low) };
     assert_eq!(hd.error_code(), HD_SUCCESS);
@@ -475,7 +479,12 @@ fn case_main(hd: &Hd) {
     // the joints move smoothly, and the position follows them (Eq. 1, HD axes)
     let (a, z) = (&samples[0], &samples[699]);
     assert!((z.joints[0] - a.joints[0]).abs() > 0.1, "waist moved over 0.7 s");
-    assert!(samples.windows(2).all(|w| (0..3).all(|i| (w[1].joints[i] - w[0].joints[i]).abs() < 0.05)));
+    // (at most 0.94 rad/s, J1's peak, times the time between the two samples, which lies within
+    // [t0, t1] of each: a stalled servo thread samples further apart, the motion stays smooth)
+    for w in samples.windows(2) {
+        let dt = (w[1].t1_ns - w[0].t0_ns) as f64 * 1e-9;
+        assert!((0..3).all(|i| (w[1].joints[i] - w[0].joints[i]).abs() <= 1.0 * dt), "joints jumped: {:?} -> {:?} in {dt} s", w[0].joints, w[1].joints);
+    }
     let offset = |s: &Sample| {
         let w = wrist_mm(s.joints);
         [s.position[0] - w[0], s.position[1] - w[1], s.position[2] - w[2]]

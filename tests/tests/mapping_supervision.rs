@@ -15,6 +15,9 @@ use teleop_tests::{bin, unique_prefix, Proc};
 const P_M: [f64; 3] = [0.03, 0.04, 0.0];
 const Q_M: [f64; 3] = [0.2, 0.15, 0.05];
 const D: f64 = 2.0;
+/// teleopd's supervision bounds (defaults), in ns as it compares them
+const STYLUS_STALE_NS: u64 = 20_000_000;
+const ROBOT_STALE_NS: u64 = 200_000_000;
 
 /// A received sample.
 #[derive(Clone, Copy)]
@@ -33,6 +36,8 @@ struct Peer {
     seq_s: u64,
     seq_f: u64,
     last_fb: Instant,
+    /// stamp of the last feedback sample sent
+    last_fb_ns: u64,
     forces: Vec<Got<ForceCommand>>,
     cmds: Vec<Got<RobotCommand>>,
 }
@@ -68,6 +73,7 @@ impl Peer {
             seq_s: 0,
             seq_f: 0,
             last_fb: Instant::now() - Duration::from_secs(1),
+            last_fb_ns: 0,
             forces: vec![],
             cmds: vec![],
         }
@@ -97,6 +103,7 @@ impl Peer {
         let mut s = good_feedback(self.seq_f);
         f(&mut s);
         send(&self.feedback, s).unwrap();
+        self.last_fb_ns = s.stamp_ns;
     }
 
     /// Good feedback at 100 Hz, as the proxy sends it.
@@ -147,6 +154,19 @@ impl Peer {
         self.cmds.iter().map(|c| c.v).filter(|c| (first..=last).contains(&c.seq)).collect()
     }
 
+    /// Ticks (with feedback) until teleopd answers `running`: after a hold it blends back
+    /// first, so a phase run again starts where its first attempt did. Returns that answer.
+    fn until_running(&mut self) -> RobotCommand {
+        let end = Instant::now() + Duration::from_secs(10);
+        loop {
+            let c = self.tick(true);
+            if status(&c) == "running" {
+                return c;
+            }
+            assert!(Instant::now() < end, "not back to running within 10 s");
+        }
+    }
+
     /// Silence from the stylus for `d` (feedback goes on if `feedback`).
     fn silent(&mut self, d: Duration, feedback: bool) {
         let end = Instant::now() + d;
@@ -182,6 +202,11 @@ fn check_blend_back(cmds: &[RobotCommand], what: &str) -> Result<(), Disturbed> 
     let target = expected_eta();
     if cmds.iter().any(|c| status(c) == "stylus_stale") {
         return Err(Disturbed("stylus stale while blending back"));
+    }
+    // The test's port keeps only the newest command: a gap in the numbers means it was stalled
+    // while teleopd sent more than one (its deadline's hold among them, unseen).
+    if cmds.windows(2).any(|w| w[1].seq != w[0].seq + 1) {
+        return Err(Disturbed("commands missed while blending back"));
     }
     assert_eq!(status(&cmds[0]), "resuming", "{what}: first live command");
     assert!(cmds[0].eta[0].abs() < 1e-9 && cmds[0].eta[1].abs() < 1e-9, "{what}: first η {:?}", cmds[0].eta);
@@ -256,6 +281,8 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
         .unwrap();
     let mut td = Proc { name: "teleopd".into(), child };
     let mut peer = Peer::open(&prefix);
+    let sup = daemon::stack::StackConfig::default().mapping.supervision;
+    assert_eq!(((sup.stylus_stale_ms * 1e6) as u64, (sup.robot_stale_ms * 1e6) as u64), (STYLUS_STALE_NS, ROBOT_STALE_NS));
 
     // Before any stylus sample, the deadline wakes the loop: `starting`, robot holds.
     let c = peer.wait_cmd(0, Duration::from_secs(10), |_| true);
@@ -272,13 +299,18 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
         assert!(t_run.elapsed() < Duration::from_secs(10), "never 300 ticks in a row running");
         let nf = peer.forces.len();
         last = peer.tick(true);
-        running = if status(&last) == "running" { running + 1 } else { 0 };
-        let f = peer.forces[nf..].iter().find(|f| f.v.stylus_seq == last.stylus_seq).map(|f| f.v);
-        let f = f.unwrap_or_else(|| {
-            peer.poll();
-            peer.forces.iter().rev().find(|f| f.v.stylus_seq == last.stylus_seq).expect("a force answering the stylus sample").v
-        });
-        assert_eq!(f.status, last.status);
+        peer.poll();
+        // The force of the same wake-up (same stamp; after a test stalled past the deadline a
+        // hold's force carries the same stylus sample). Missing only if the stalled test missed
+        // it: then this tick does not count towards the 300.
+        let f = peer.forces[nf..].iter().find(|f| f.v.stamp_ns == last.stamp_ns).map(|f| f.v);
+        running = match f {
+            Some(f) => {
+                assert_eq!((f.stylus_seq, f.status), (last.stylus_seq, last.status), "the force answers the same stylus sample");
+                if status(&last) == "running" { running + 1 } else { 0 }
+            }
+            None => 0,
+        };
     }
     assert_eq!(status(&last), "running");
     assert!((last.eta[0] - target[0]).abs() < 1e-9 && (last.eta[1] - target[1]).abs() < 1e-9, "η {:?} vs {target:?}", last.eta);
@@ -339,16 +371,33 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
     // The stylus goes silent: the deadline notices, the robot holds, the force is zero; then it
     // is back and the references blend back, not step.
     retry("stylus stale and back", || {
+        // teleopd took this last stylus sample at the stamp of its answer
+        let answer = peer.until_running();
         let n = peer.cmds.len();
         let nf = peer.forces.len();
-        let last_stylus_ns = now_ns();
-        let c = peer.wait_cmd(n, Duration::from_millis(500), |c| c.status == MapperStatus::StylusStale as u32);
-        // expected 20–40 ms (the 20 ms WaitSet deadline, without any stylus sample)
-        let noticed = Duration::from_nanos(c.stamp_ns - last_stylus_ns);
-        assert!(noticed < Duration::from_millis(50), "stylus stale noticed after {noticed:?}");
+        peer.wait_cmd(n, Duration::from_millis(500), |c| c.status == MapperStatus::StylusStale as u32);
         peer.silent(Duration::from_millis(150), true);
+        // Judged by teleopd's stamps, not the test's clock (either process may stall): stale
+        // exactly when stylus_stale_ms passed since that sample…
+        let since: Vec<_> = peer.cmds.iter().map(|g| g.v).filter(|c| c.seq > answer.seq).collect();
+        for c in &since {
+            let age = c.stamp_ns - answer.stamp_ns;
+            assert_eq!(status(c) == "stylus_stale", age > STYLUS_STALE_NS, "status {} {age} ns after the last sample", status(c));
+        }
+        // …and the deadline wakes the loop every ~20 ms without one (the test's one-sample port
+        // misses commands while it is stalled: only consecutive numbers tell the period).
+        let gaps: Vec<u64> = std::iter::once(answer)
+            .chain(since.iter().copied())
+            .collect::<Vec<_>>()
+            .windows(2)
+            .filter(|w| w[1].seq == w[0].seq + 1)
+            .map(|w| w[1].stamp_ns - w[0].stamp_ns)
+            .collect();
+        if gaps.len() < 3 {
+            return Err(Disturbed("missed the deadline's commands"));
+        }
+        assert!(gaps.iter().min().unwrap() < &(2 * STYLUS_STALE_NS), "no wake-up within twice the deadline: {gaps:?} ns");
         let stale: Vec<_> = peer.cmds[n..].iter().map(|g| g.v).skip_while(|c| status(c) != "stylus_stale").collect();
-        assert!(stale.len() >= 5, "the deadline keeps the loop running: {} commands in 150 ms", stale.len());
         for c in &stale {
             assert_eq!(status(c), "stylus_stale");
             assert_eq!(c.eta, [0.0; 2], "robot command holds");
@@ -363,20 +412,27 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
     // The feedback goes silent: after 200 ms no driving blind and no robot-derived force; then
     // it is back and η blends back.
     retry("robot stale and back", || {
+        peer.last_fb = Instant::now() - Duration::from_secs(1);
+        peer.until_running();
+        let (n, nf) = (peer.cmds.len(), peer.forces.len());
         let t_fb = Instant::now();
-        let nf = peer.forces.len();
-        let mut stale_at = None;
         let mut cmds = Vec::new();
         while t_fb.elapsed() < Duration::from_millis(450) {
-            let c = peer.tick(false);
-            if stale_at.is_none() && status(&c) == "robot_stale" {
-                stale_at = Some(t_fb.elapsed());
-            }
-            cmds.push(c);
+            cmds.push(peer.tick(false));
         }
-        let stale_at = stale_at.expect("status robot_stale");
-        // the last feedback went out up to 10 ms before t_fb
-        assert!(stale_at >= Duration::from_millis(180) && stale_at < Duration::from_millis(300), "robot stale after {stale_at:?}");
+        assert!(cmds.iter().any(|c| status(c) == "robot_stale"), "status robot_stale");
+        // Judged by teleopd's stamps, not the test's clock (either process may stall): robot
+        // stale only once robot_stale_ms passed since the last feedback was sent, and by then
+        // since teleopd had it (at the latest when it answered this phase's first sample).
+        for c in &cmds {
+            match status(c) {
+                "robot_stale" => assert!(c.stamp_ns - peer.last_fb_ns > ROBOT_STALE_NS, "robot stale {} ns after the last feedback", c.stamp_ns - peer.last_fb_ns),
+                "running" | "resuming" => {
+                    assert!(c.stamp_ns - cmds[0].stamp_ns <= ROBOT_STALE_NS, "{} {} ns after teleopd had the last feedback", status(c), c.stamp_ns - cmds[0].stamp_ns)
+                }
+                _ => {}
+            }
+        }
         let stale: Vec<_> = cmds.iter().skip_while(|c| status(c) != "robot_stale").collect();
         for c in &stale {
             // (a stalled test may make the stylus stale meanwhile: a hold too)
@@ -386,8 +442,11 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
         peer.poll();
         let stale_forces: Vec<_> = peer.forces[nf..].iter().filter(|f| f.v.status == MapperStatus::RobotStale as u32).collect();
         assert!(!stale_forces.is_empty() && stale_forces.iter().all(|f| f.v.f_e == [0.0; 3]), "no robot-derived force");
-        if stale.iter().any(|c| status(c) == "stylus_stale") {
-            return Err(Disturbed("stylus stale while the robot was stale"));
+        // every command teleopd sent meanwhile, not only the answers: a stall of the test
+        // shows as a stylus hold, or as a gap where the test's one-sample port missed it
+        let all: Vec<_> = peer.cmds[n..].iter().map(|g| g.v).collect();
+        if all.iter().any(|c| status(c) == "stylus_stale") || all.windows(2).any(|w| w[1].seq != w[0].seq + 1) {
+            return Err(Disturbed("stylus stale, or commands missed, while the robot was stale"));
         }
         peer.last_fb = Instant::now() - Duration::from_secs(1);
         let back: Vec<_> = peer.ticks(450, true).into_iter().skip_while(|c| status(c) == "robot_stale").collect();
@@ -409,9 +468,18 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
     while t_found.elapsed() < Duration::from_millis(100) {
         peer.tick(true);
     }
-    // stop while the stylus is live (checking files takes longer than its 20 ms deadline)
+    // Stop while the stylus is live (the log must say running -> stopping): samples go on until
+    // teleopd exits, so a stall of either process past the 20 ms deadline cannot make it stale.
     peer.tick(true);
-    let st = td.stop();
+    td.signal(libc::SIGTERM);
+    let t_term = Instant::now();
+    let st = loop {
+        peer.send_stylus(|_| {});
+        if let Some(st) = td.wait_timeout(Duration::from_millis(1)) {
+            break st;
+        }
+        assert!(t_term.elapsed() < Duration::from_secs(5), "teleopd did not stop within 5 s of SIGTERM");
+    };
     assert!(st.success(), "teleopd exited {st:?}");
 
     let text = std::fs::read_to_string(&dumped).unwrap();

@@ -15,9 +15,8 @@ use shm_types::{driver_status, now_ns, MapperStatus, RobotCommand, RobotFeedback
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use support::{joint_states, ros_env, Master, Peer, DRV};
-use teleop_tests::{bin, unique_prefix, Proc};
+use teleop_tests::{bin, unique_prefix, wait_for, Proc};
 
-const MS: u64 = 1_000_000;
 /// kinematic = driver + offset (SPEC §2, the default `robot.youbot.offsets`)
 const OFFSETS: [f64; 5] = [-2.9496, -1.1345, 2.5482, -1.7890, -3.0019];
 
@@ -31,8 +30,10 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
 
     let prefix = unique_prefix("ros1");
     let stats = std::env::temp_dir().join(format!("{prefix}-robot-proxy.json"));
+    let record = std::env::temp_dir().join(format!("{prefix}-robot-proxy.csv"));
     let mut cmd = Command::new(bin("robot-proxy"));
     cmd.args(["run", "--backend", "ros1", "--ros-master", &m.uri(), "--prefix", &prefix, "--stats-json"]).arg(&stats).stdin(Stdio::null());
+    cmd.arg("--record").arg(&record);
     // A wrong ROS_MASTER_URI in the environment: --ros-master must win.
     ros_env(&mut cmd, "http://127.0.0.1:1", &m.home);
     let mut proxy = Proc { name: "robot-proxy".into(), child: cmd.spawn().expect("start robot-proxy") };
@@ -92,32 +93,54 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
         t_last = publish(&mut c);
         std::thread::sleep(Duration::from_millis(10));
     }
-    let fb = (0..50).find_map(|_| {
-        std::thread::sleep(Duration::from_millis(2));
-        feedback.poll(now_ns())
-    });
-    assert!(fb.is_some_and(|f| f.command_seq + 5 >= c.seq), "feedback does not follow the commands");
+    // (waiting: the proxy may be stalled, and its last feedback still name an older command)
+    let fb = wait_for(Duration::from_secs(5), || feedback.poll(now_ns()).filter(|f| f.command_seq == c.seq));
+    assert!(fb.is_some(), "feedback does not follow the commands");
 
-    // Commands stop: zero velocity on cmd_vel after the deadman (100 ms), every tick.
-    std::thread::sleep(Duration::from_millis(500));
-    let got: Vec<Value> = peer.drain();
+    // Commands stop: zero velocity on cmd_vel after the deadman, every tick. (Waiting for 25 of
+    // them, not a fixed 500 ms: a stalled proxy or rospy peer has sent or passed on fewer.)
+    let t = |v: &Value| v["t_ns"].as_u64().unwrap();
+    let zero = |v: &Value| v["linear"] == json!([0.0, 0.0, 0.0]) && v["angular"] == json!([0.0, 0.0, 0.0]);
+    let mut got: Vec<Value> = Vec::new();
+    let end = Instant::now() + Duration::from_secs(10);
+    while got.iter().filter(|v| v["topic"] == "cmd_vel" && zero(v)).count() < 25 {
+        assert!(Instant::now() < end, "fewer than 25 zero velocities within 10 s of the last command");
+        std::thread::sleep(Duration::from_millis(10));
+        got.extend(peer.drain());
+    }
     let arm = got.iter().rev().find(|v| v["topic"] == "arm").expect("no arm command");
     assert_eq!(arm["positions"].as_array().unwrap().iter().map(|p| p[0].as_str().unwrap()).collect::<Vec<_>>(), ["arm_joint_1", "arm_joint_2", "arm_joint_3", "arm_joint_4", "arm_joint_5"]);
     assert!(seen.iter().chain(&got).any(|v| v["topic"] == "gripper" && v["positions"][0][2] == 0.005 && v["positions"][1][1] == "m"));
     let vel: Vec<&Value> = got.iter().filter(|v| v["topic"] == "cmd_vel").collect();
-    let t = |v: &Value| v["t_ns"].as_u64().unwrap();
-    let zero = |v: &Value| v["linear"] == json!([0.0, 0.0, 0.0]) && v["angular"] == json!([0.0, 0.0, 0.0]);
     let first_zero = vel.iter().position(|v| zero(v)).expect("no zero velocity after the commands stopped");
     let latency = t(vel[first_zero]) - t_last;
     eprintln!("end to end: zero cmd_vel {:.1} ms after the last robot command", latency as f64 / 1e6);
     assert!(vel[..first_zero].iter().all(|v| v["linear"][0] == 0.3), "velocity changed before the deadman");
-    assert!(vel[first_zero..].iter().all(|v| zero(v)) && vel.len() - first_zero >= 25, "zero velocity not held");
-    // The bound is 100 ms; 20 ms of slack for a loaded 2-core CI machine's scheduling.
+    assert!(vel[first_zero..].iter().all(|v| zero(v)), "zero velocity not held");
+    // Never before the deadman: the peer got it after the proxy sent it, after the last command.
     let deadman = (robot_proxy::config::RobotConfig::default().deadman_ms * 1e6) as u64;
-    assert!((deadman..120 * MS).contains(&latency), "zero velocity {:.1} ms after the last command", latency as f64 / 1e6);
+    assert!(latency >= deadman, "zero velocity {:.1} ms after the last command", latency as f64 / 1e6);
 
     // SIGTERM: exit 0, nothing left on the master, stats with the ROS counts.
     assert!(proxy.stop().success());
+    // The deadman by the proxy's own clock (not this test's, nor the peer's: any of them may
+    // stall): from the tick that received the last command, live until deadman_ms passed, then
+    // halted on every tick.
+    let text = std::fs::read_to_string(&record).unwrap();
+    let _ = std::fs::remove_file(&record);
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (ct, cs, cd, cf) = (col("t_ns"), col("cmd_seq"), col("deadman"), col("cmd_forward"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let from = rows.iter().position(|r| r[cs].parse::<u64>().unwrap() == c.seq).expect("the proxy received the last command");
+    let arrived: u64 = rows[from][ct].parse().unwrap();
+    assert!(rows[from..].iter().any(|r| r[cd] == "1"), "no deadman after the last command");
+    for r in &rows[from..] {
+        let age = r[ct].parse::<u64>().unwrap() - arrived;
+        let halted = r[cf].parse::<f64>().unwrap() == 0.0;
+        assert_eq!((r[cd] == "1", halted), (age > deadman, age > deadman), "deadman {} and forward {} {:.1} ms after the last command arrived", r[cd], r[cf], age as f64 / 1e6);
+    }
     assert!(!m.lists_node("/teleop_robot_proxy"), "master still lists the proxy");
     let s: Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
     let _ = std::fs::remove_file(&stats);

@@ -23,11 +23,12 @@ fn listen(prefix: &str, d: Duration) -> Seen {
     let mut seen = Seen { stylus: vec![], force: vec![], cmd: vec![], fb: vec![] };
     let end = Instant::now() + d;
     while Instant::now() < end {
-        let now = shm_types::now_ns();
-        seen.stylus.extend(s.poll(now));
-        seen.force.extend(f.poll(now));
-        seen.cmd.extend(c.poll(now));
-        seen.fb.extend(r.poll(now));
+        seen.force.extend(f.poll(shm_types::now_ns()));
+        seen.cmd.extend(c.poll(shm_types::now_ns()));
+        seen.fb.extend(r.poll(shm_types::now_ns()));
+        // the stylus last: every force seen so far answers a sample published before this poll,
+        // so a stall of the test between two polls cannot show a force ahead of the newest sample
+        seen.stylus.extend(s.poll(shm_types::now_ns()));
         std::thread::sleep(Duration::from_micros(200));
     }
     seen

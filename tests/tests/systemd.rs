@@ -139,7 +139,12 @@ fn notify_protocol(name: &str, extra: &[&str]) {
     assert!(pings >= 3, "{name}: {pings} watchdog pings in 1.5 s at WATCHDOG_USEC=200000: {first:?}");
     // A stopped loop must stop the pings.
     p.signal(libc::SIGSTOP);
-    let _ = collect(&sock, Duration::from_millis(50));
+    // Drop what it sent before it stopped: all that is queued 50 ms on (a timed collect would
+    // leave it queued if this test stalled through those 50 ms).
+    std::thread::sleep(Duration::from_millis(50));
+    sock.set_nonblocking(true).unwrap();
+    while sock.recv(&mut [0u8; 512]).is_ok() {}
+    sock.set_nonblocking(false).unwrap();
     let frozen = collect(&sock, Duration::from_millis(400));
     p.signal(libc::SIGCONT);
     assert!(!frozen.iter().any(|m| m == "WATCHDOG=1"), "{name}: pinged while stopped: {frozen:?}");
