@@ -122,7 +122,7 @@ impl Core {
     /// `StylusStale`, or `Fault` for a device fault), and its buttons are ignored.
     pub fn on_stylus(&mut self, s: &StylusState, now_ns: u64) {
         if s.status != DeviceStatus::Ok as u32 {
-            self.stylus = Some((*s, now_ns));
+            self.stylus = Some((*s, s.stamp_ns.min(now_ns)));
             return;
         }
         let pressed = s.buttons & !self.buttons;
@@ -134,14 +134,16 @@ impl Core {
         if pressed & buttons::SECOND != 0 {
             self.gripper_open = !self.gripper_open;
         }
-        self.stylus = Some((*s, now_ns));
+        self.stylus = Some((*s, s.stamp_ns.min(now_ns)));
     }
 
     pub fn on_feedback(&mut self, f: &RobotFeedback, now_ns: u64) {
-        self.feedback = Some((*f, now_ns));
+        self.feedback = Some((*f, f.stamp_ns.min(now_ns)));
     }
 
-    /// A live stylus: its newest sample is recent and the device reported it `Ok`.
+    /// A live stylus: its newest sample is recent and the device reported it `Ok`. An input's
+    /// age counts from its stamp (all processes share CLOCK_MONOTONIC) or its arrival, whichever
+    /// is earlier: after a stall of this loop an old sample is not fresh for another deadline.
     pub fn stylus_fresh(&self, now_ns: u64) -> bool {
         matches!(self.stylus, Some((s, t)) if s.status == DeviceStatus::Ok as u32 && now_ns.saturating_sub(t) <= self.stylus_stale_ns)
     }

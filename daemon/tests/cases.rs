@@ -519,6 +519,32 @@ fn a_stylus_that_says_it_stops_or_failed_holds_at_once() {
 }
 
 #[test]
+fn an_input_ages_from_its_stamp_not_from_its_arrival() {
+    let mut sim = Sim::case(Case::S2);
+    sim.settle(BUSY, MIDWAY);
+    // this loop stalled 25 ms: the sample it finds now was stamped before the stall, and the
+    // one after it is only 5 ms late, still fresh
+    let mut s = sim.stylus_sample(BUSY, DeviceStatus::Ok);
+    sim.now += 25 * MS;
+    sim.core.on_stylus(&s, sim.now);
+    assert_eq!(sim.core.step(sim.now).command.status, MapperStatus::StylusStale as u32, "stale at once");
+    s = sim.stylus_sample(BUSY, DeviceStatus::Ok);
+    sim.now += 5 * MS;
+    sim.core.on_stylus(&s, sim.now);
+    assert!(sim.core.stylus_fresh(sim.now));
+    // feedback stamped 190 ms before it arrives has 10 ms left, not 200
+    sim.seq_f += 1;
+    let f = RobotFeedback { seq: sim.seq_f, stamp_ns: sim.now - 190 * MS, d: 2.0, ..Default::default() };
+    sim.core.on_feedback(&f, sim.now);
+    assert!(sim.core.robot_fresh(sim.now + 10 * MS) && !sim.core.robot_fresh(sim.now + 11 * MS));
+    // a stamp ahead of the arrival (within the gate's slack) buys no extra time
+    let ahead = sim.stylus_sample(BUSY, DeviceStatus::Ok);
+    let ahead = StylusState { stamp_ns: sim.now + 30 * MS, ..ahead };
+    sim.core.on_stylus(&ahead, sim.now);
+    assert!(sim.core.stylus_fresh(sim.now + 20 * MS) && !sim.core.stylus_fresh(sim.now + 21 * MS));
+}
+
+#[test]
 fn outputs_a_receiver_would_reject_become_a_fault_hold() {
     // a configuration whose base gains map beyond what a robot command may carry (2 m/s): the
     // loader refuses it, and the core still holds (Fault) if one is built in code anyway

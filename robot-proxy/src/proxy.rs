@@ -50,7 +50,9 @@ impl Proxy {
             self.counts.refused += 1;
             return;
         }
-        self.last = Some((*cmd, now_ns));
+        // Fresh from its stamp (all processes share CLOCK_MONOTONIC) or its arrival, whichever
+        // is earlier: a proxy that stalled must not give an old command a whole new deadman time.
+        self.last = Some((*cmd, cmd.stamp_ns.min(now_ns)));
     }
 
     pub fn deadman(&self, now_ns: u64) -> bool {
@@ -134,5 +136,29 @@ impl Proxy {
             base_velocity: [st.base_velocity.forward, st.base_velocity.left, st.base_velocity.yaw_rate],
             odom: st.odom,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shm_types::MapperStatus;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn the_deadman_counts_from_the_command_stamp_when_it_arrives_late() {
+        let mut p = Proxy::new(YouBotParams::default(), ProxyLimits { deadman_ns: 80 * MS, max_v: 0.8, max_omega: 1.5 });
+        let now = 10_000 * MS;
+        let cmd = |seq, stamp_ns| RobotCommand { seq, stamp_ns, status: MapperStatus::Running as u32, ..Default::default() };
+        // the proxy stalled: a command sent 90 ms ago is found now, already past the deadman
+        p.on_command(now, &cmd(1, now - 90 * MS));
+        assert!(p.deadman(now));
+        // one sent 70 ms ago has 10 ms left
+        p.on_command(now, &cmd(2, now - 70 * MS));
+        assert!(!p.deadman(now + 10 * MS) && p.deadman(now + 10 * MS + 1));
+        // a stamp ahead of the arrival buys no extra time
+        p.on_command(now, &cmd(3, now + 30 * MS));
+        assert!(!p.deadman(now + 80 * MS) && p.deadman(now + 80 * MS + 1));
     }
 }
