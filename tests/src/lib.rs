@@ -181,3 +181,23 @@ pub fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Optio
     }
     None
 }
+
+/// Runs `teleopd demo --case CASE --seconds SECONDS` on a private prefix with `extra` arguments,
+/// writing its summary to `summary`; checks it exited 0 and shut down cleanly, and returns the
+/// summary.
+pub fn run_demo(case: &str, seconds: u32, summary: &Path, extra: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let prefix = unique_prefix(&format!("demo{case}"));
+    let out = Command::new(bin("teleopd"))
+        .args(["demo", "--case", case, "--seconds", &seconds.to_string(), "--prefix", &prefix])
+        .arg("--summary-json")
+        .arg(summary)
+        .args(extra)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "demo --case {case} exited {:?}:\n{log}", out.status);
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap();
+    assert_eq!(s["clean_shutdown"], true, "{case}: {s}");
+    s
+}

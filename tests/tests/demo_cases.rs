@@ -4,8 +4,8 @@
 
 use daemon::record::{comment_value, parse_csv};
 use shm_types::{MapperStatus, Mode};
-use std::process::{Command, Stdio};
-use teleop_tests::{bin, unique_prefix};
+use std::process::Command;
+use teleop_tests::{bin, run_demo};
 
 #[test]
 fn every_case_runs_in_the_demo_and_stops_cleanly() {
@@ -15,20 +15,7 @@ fn every_case_runs_in_the_demo_and_stops_cleanly() {
     for case in ["C1", "C2", "C3", "C4", "C5"] {
         let summary = dir.join(format!("{case}.json"));
         let record = dir.join(format!("{case}.csv"));
-        let prefix = unique_prefix(&format!("demo{case}"));
-        let out = Command::new(bin("teleopd"))
-            .args(["demo", "--case", case, "--seconds", "3", "--prefix", &prefix])
-            .arg("--summary-json")
-            .arg(&summary)
-            .arg("--record")
-            .arg(&record)
-            .stdin(Stdio::null())
-            .output()
-            .unwrap();
-        let log = String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "demo --case {case} exited {:?}:\n{log}", out.status);
-        let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
-        assert_eq!(s["clean_shutdown"], true, "{case}: {s}");
+        let s = run_demo(case, 3, &summary, &["--record".as_ref(), record.as_os_str()]);
         assert_eq!(s["case"], case, "{case}: the mapping process ran the case asked for");
         assert_eq!(s["record_dropped"], 0, "{case}");
         for p in ["haptic-driver", "teleopd", "robot-proxy"] {

@@ -2,24 +2,12 @@
 //! processes with the simulated operator on the default world until the object is on its place,
 //! and reports the task figures. (Every case in the lockstep loop: daemon/tests/task.rs.)
 
-use std::process::{Command, Stdio};
-use teleop_tests::{bin, unique_prefix};
+use teleop_tests::run_demo;
 
 fn demo(case: &str) -> serde_json::Value {
     let summary = std::env::temp_dir().join(format!("teleop-task-{case}-{}.json", std::process::id()));
-    let prefix = unique_prefix(&format!("task{case}"));
-    let out = Command::new(bin("teleopd"))
-        .args(["demo", "--case", case, "--seconds", "600", "--prefix", &prefix])
-        .arg("--summary-json")
-        .arg(&summary)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    let log = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "demo --case {case} exited {:?}:\n{log}", out.status);
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let s = run_demo(case, 600, &summary, &[]);
     std::fs::remove_file(&summary).ok();
-    assert_eq!(s["clean_shutdown"], true, "{case}: {s}");
     s
 }
 
