@@ -121,12 +121,19 @@ impl Case {
         }
     }
 
-    /// The name a configuration corresponds to (C-numbers; S1/S2 are C1/C5).
-    pub fn of(cfg: &CaseConfig) -> Case {
-        [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5]
-            .into_iter()
-            .find(|c| c.config() == *cfg)
-            .unwrap_or(Case::C5)
+    /// The name the paper's table of cases uses: C1..C5 (S1 is C1, S2 is C5).
+    pub fn c_name(self) -> Case {
+        match self {
+            Case::S1 => Case::C1,
+            Case::S2 => Case::C5,
+            c => c,
+        }
+    }
+
+    /// The case a configuration is (its C name), if it is one: three of the eight combinations
+    /// of `[mapping.case]` are none of the paper's.
+    pub fn of(cfg: &CaseConfig) -> Option<Case> {
+        [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5].into_iter().find(|c| c.config() == *cfg)
     }
 }
 
@@ -185,7 +192,8 @@ mod tests {
         for c in Case::ALL {
             assert_eq!(c.config(), c.system().config(), "{c:?}");
             assert_eq!(c.alias().map(|a| a.config()).unwrap_or(c.config()), c.config());
-            assert_eq!(Case::of(&c.config()).system(), c.system());
+            assert_eq!(Case::of(&c.config()), Some(c.c_name()));
+            assert_eq!(c.c_name().system(), c.system());
         }
         assert_eq!(Case::C5.system(), Case::S2);
     }
@@ -205,7 +213,9 @@ mod tests {
         assert_eq!(CaseConfig::default(), Case::S2.config());
         assert_eq!("c3".parse::<Case>(), Ok(Case::C3));
         assert!("C9".parse::<Case>().unwrap_err().contains("expected one of"));
-        assert_eq!(Case::of(&Case::S1.config()), Case::C1);
+        assert_eq!(Case::of(&Case::S1.config()), Some(Case::C1));
+        let custom = CaseConfig { switching: Switching::Manual, mapping: MappingKind::Asymmetric, force_feedback: false };
+        assert_eq!(Case::of(&custom), None);
     }
 
     #[test]

@@ -33,6 +33,7 @@ pub struct Core {
     robot_stale_ns: u64,
     resume_ns: f64,
 
+    /// newest samples, each with where its age counts from: min(stamp, arrival)
     stylus: Option<(StylusState, u64)>,
     feedback: Option<(RobotFeedback, u64)>,
     status: MapperStatus,

@@ -5,7 +5,7 @@
 //! write SVG files, like [`crate::plot`]).
 //!
 //! Case names: a trial records the case as it was asked for (S1 or C1, S2 or C5); the report
-//! groups by configuration, i.e. by the C name ([`Case::of`]), and labels "C1 (S1)", "C5 (S2)".
+//! groups by configuration, i.e. by the C name ([`Case::c_name`]), and labels "C1 (S1)", "C5 (S2)".
 
 use std::collections::HashMap;
 use std::fmt::Write as _;
@@ -612,12 +612,12 @@ const GROUPS: [Case; 5] = [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5];
 
 /// The C name a trial's case is grouped under (S1 → C1, S2 → C5).
 pub fn group_of(case: Case) -> Case {
-    Case::of(&case.config())
+    case.c_name()
 }
 
 /// "C1 (S1)", "C2", …, "C5 (S2)".
 pub fn group_label(group: Case) -> String {
-    Case::of(&group.config()).label()
+    group.c_name().label()
 }
 
 /// Per-case figures over all participants.

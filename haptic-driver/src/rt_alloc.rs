@@ -12,6 +12,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ptr::null_mut;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, Ordering};
+use std::sync::Once;
 
 /// Largest allocation the small pool serves, bytes (iceoryx2's per-sample state is ~48 bytes).
 pub const BLOCK: usize = 256;
@@ -28,7 +29,7 @@ struct Class {
     block: usize,
     blocks: usize,
     base: AtomicPtr<u8>,
-    end: AtomicPtr<u8>,
+    once: Once,
     /// free blocks, touched only by the owner thread
     local: AtomicPtr<u8>,
     /// blocks freed by other threads; the owner takes the whole stack at once (no ABA)
@@ -88,48 +89,44 @@ impl Class {
             block,
             blocks,
             base: AtomicPtr::new(null_mut()),
-            end: AtomicPtr::new(null_mut()),
+            once: Once::new(),
             local: AtomicPtr::new(null_mut()),
             remote: AtomicPtr::new(null_mut()),
         }
     }
 
     fn init(&self) {
-        if !self.base.load(Ordering::Acquire).is_null() {
-            return;
-        }
-        let layout = Layout::from_size_align(self.block * self.blocks, BLOCK_ALIGN).expect("pool layout");
-        // SAFETY: a non-zero-size layout; the region lives for the whole process.
-        let base = unsafe { System.alloc(layout) };
-        assert!(!base.is_null(), "cannot allocate the real-time pool");
-        // Thread the free list through the blocks, touching each page now (no fault later).
-        let mut head = null_mut();
-        for i in (0..self.blocks).rev() {
-            // SAFETY: block i lies inside the region; its first word holds the next pointer.
-            unsafe {
-                let b = base.add(i * self.block);
-                (b as *mut *mut u8).write(head);
-                head = b;
+        self.once.call_once(|| {
+            let layout = Layout::from_size_align(self.block * self.blocks, BLOCK_ALIGN).expect("pool layout");
+            // SAFETY: a non-zero-size layout; the region lives for the whole process.
+            let base = unsafe { System.alloc(layout) };
+            assert!(!base.is_null(), "cannot allocate the real-time pool");
+            // Thread the free list through the blocks, touching each page now (no fault later).
+            let mut head = null_mut();
+            for i in (0..self.blocks).rev() {
+                // SAFETY: block i lies inside the region; its first word holds the next pointer.
+                unsafe {
+                    let b = base.add(i * self.block);
+                    (b as *mut *mut u8).write(head);
+                    head = b;
+                }
             }
-        }
-        if self.base.compare_exchange(null_mut(), base, Ordering::AcqRel, Ordering::Acquire).is_ok() {
-            // SAFETY: one past the end of the region.
-            self.end.store(unsafe { base.add(self.block * self.blocks) }, Ordering::Release);
+            // The list first, then the base that makes the region ours: a thread that sees the
+            // base (Acquire) sees the list and its links.
             self.local.store(head, Ordering::Release);
-        } else {
-            // SAFETY: lost a race with another init: give ours back.
-            unsafe { System.dealloc(base, layout) };
-        }
+            self.base.store(base, Ordering::Release);
+        });
     }
 
     fn contains(&self, p: *mut u8) -> bool {
         let base = self.base.load(Ordering::Acquire);
-        !base.is_null() && p >= base && p < self.end.load(Ordering::Acquire)
+        !base.is_null() && p >= base && p < base.wrapping_add(self.block * self.blocks)
     }
 
     /// Pops a block on the owner thread.
     fn pop(&self) -> *mut u8 {
-        let mut head = self.local.load(Ordering::Relaxed);
+        // Acquire: the list init_pool threaded on another thread (free on x86)
+        let mut head = self.local.load(Ordering::Acquire);
         if head.is_null() {
             head = self.remote.swap(null_mut(), Ordering::Acquire);
             if head.is_null() {
@@ -211,6 +208,19 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
         unsafe { self.inner.alloc(layout) }
     }
 
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        if !ON_RT.with(|f| f.get()) {
+            // SAFETY: forwarded unchanged (keeps calloc's lazily zeroed pages off the RT path).
+            return unsafe { self.inner.alloc_zeroed(layout) };
+        }
+        // SAFETY: as alloc; the block is then valid for layout.size() bytes.
+        let p = unsafe { self.alloc(layout) };
+        if !p.is_null() {
+            unsafe { p.write_bytes(0, layout.size()) };
+        }
+        p
+    }
+
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         let on_rt = ON_RT.with(|f| f.get());
         if SMALL.contains(ptr) {
@@ -229,6 +239,10 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
         if !in_pool(ptr) && !ON_RT.with(|f| f.get()) {
             // SAFETY: forwarded unchanged.
             return unsafe { self.inner.realloc(ptr, layout, new_size) };
+        }
+        // Still fits its block: nothing to move (and no trip to the heap if the class is empty).
+        if (SMALL.contains(ptr) && new_size <= SMALL.block) || (LARGE.contains(ptr) && new_size <= LARGE.block) {
+            return ptr;
         }
         // SAFETY: the layout rules of GlobalAlloc::realloc hold for the new layout.
         let new_layout = unsafe { Layout::from_size_align_unchecked(new_size, layout.align()) };
@@ -265,6 +279,15 @@ mod tests {
                 assert!(SMALL.contains(small) && LARGE.contains(large) && !in_pool(huge));
                 let mid = stats();
                 assert_eq!((mid.pool_allocs - before.pool_allocs, mid.heap_allocs_on_rt - before.heap_allocs_on_rt), (2, 1));
+                // growing within its block stays in place; beyond it, moves to the next class
+                large.write(7);
+                assert_eq!(a.realloc(large, lay(960), 4000), large);
+                let z = a.alloc_zeroed(lay(200));
+                assert!(SMALL.contains(z) && std::slice::from_raw_parts(z, 200).iter().all(|&b| b == 0));
+                z.write(9);
+                let grown = a.realloc(z, lay(200), 300);
+                assert!(LARGE.contains(grown) && grown.read() == 9);
+                a.dealloc(grown, lay(300));
                 // freed on the thread: the next allocation of the class gets the block back
                 a.dealloc(large, lay(960));
                 assert_eq!(a.alloc(lay(1000)), large);

@@ -27,7 +27,7 @@ pub struct ProxyCounts {
 pub struct Proxy {
     youbot: YouBotParams,
     limits: ProxyLimits,
-    /// newest accepted command and when it arrived
+    /// newest accepted command and where its age counts from: min(stamp, arrival)
     last: Option<(RobotCommand, u64)>,
     /// arm pose held while in deadman: where the arm was when commands stopped
     hold: Option<[f64; 5]>,

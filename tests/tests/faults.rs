@@ -152,9 +152,9 @@ fn kill_9_of_teleopd_stops_the_base_and_the_force_and_a_restart_resumes() {
     let robot = Rows::read(&s.robot_record);
     assert!(drove_before(&robot, t_kill), "the base was not driving when teleopd was killed");
     let (t, f, cs) = (robot.col("t_ns"), robot.col("cmd_forward"), robot.col("cmd_seq"));
-    // Zero within 100 ms of the kill, until the restart. The proxy's deadman counts from when
-    // it received the last command (its record's first row with that number): if it was
-    // stalled then, from deadman_ms after that.
+    // Zero within 100 ms of the kill, until the restart. The proxy's deadman counts from the
+    // last command's stamp, at the latest from when it received it (its record's first row
+    // with that number): if it was stalled then, deadman_ms after that at the latest.
     let deadman = robot_proxy::config::RobotConfig::default().deadman_ms as u64 * MS;
     let last_seq = robot.rows.iter().filter(|r| (r[t] as u64) < t_respawn).last().unwrap()[cs];
     let arrived = robot.rows.iter().find(|r| r[cs] == last_seq).unwrap()[t] as u64;

@@ -38,6 +38,8 @@ struct Peer {
     last_fb: Instant,
     /// stamp of the last feedback sample sent
     last_fb_ns: u64,
+    /// stamp of the last stylus sample sent
+    last_stylus_ns: u64,
     forces: Vec<Got<ForceCommand>>,
     cmds: Vec<Got<RobotCommand>>,
 }
@@ -74,6 +76,7 @@ impl Peer {
             seq_f: 0,
             last_fb: Instant::now() - Duration::from_secs(1),
             last_fb_ns: 0,
+            last_stylus_ns: 0,
             forces: vec![],
             cmds: vec![],
         }
@@ -94,6 +97,7 @@ impl Peer {
         let mut s = good_stylus(self.seq_s);
         f(&mut s);
         send(&self.stylus, s).unwrap();
+        self.last_stylus_ns = s.stamp_ns;
         self.wake.notify().unwrap();
         self.seq_s
     }
@@ -371,8 +375,10 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
     // The stylus goes silent: the deadline notices, the robot holds, the force is zero; then it
     // is back and the references blend back, not step.
     retry("stylus stale and back", || {
-        // teleopd took this last stylus sample at the stamp of its answer
+        // the last stylus sample: teleopd ages it from its stamp (or from when it took it, the
+        // stamp of its answer, if that is earlier)
         let answer = peer.until_running();
+        let origin = peer.last_stylus_ns.min(answer.stamp_ns);
         let n = peer.cmds.len();
         let nf = peer.forces.len();
         peer.wait_cmd(n, Duration::from_millis(500), |c| c.status == MapperStatus::StylusStale as u32);
@@ -381,7 +387,7 @@ fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
         // exactly when stylus_stale_ms passed since that sample…
         let since: Vec<_> = peer.cmds.iter().map(|g| g.v).filter(|c| c.seq > answer.seq).collect();
         for c in &since {
-            let age = c.stamp_ns - answer.stamp_ns;
+            let age = c.stamp_ns - origin;
             assert_eq!(status(c) == "stylus_stale", age > STYLUS_STALE_NS, "status {} {age} ns after the last sample", status(c));
         }
         // …and the deadline wakes the loop every ~20 ms without one (the test's one-sample port

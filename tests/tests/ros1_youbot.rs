@@ -124,8 +124,8 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
     // SIGTERM: exit 0, nothing left on the master, stats with the ROS counts.
     assert!(proxy.stop().success());
     // The deadman by the proxy's own clock (not this test's, nor the peer's: any of them may
-    // stall): from the tick that received the last command, live until deadman_ms passed, then
-    // halted on every tick.
+    // stall): from the last command's stamp (or the tick that received it, if earlier), live
+    // until deadman_ms passed, then halted on every tick.
     let text = std::fs::read_to_string(&record).unwrap();
     let _ = std::fs::remove_file(&record);
     let mut lines = text.lines();
@@ -134,12 +134,12 @@ fn robot_proxy_drives_the_youbot_over_ros1() {
     let (ct, cs, cd, cf) = (col("t_ns"), col("cmd_seq"), col("deadman"), col("cmd_forward"));
     let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     let from = rows.iter().position(|r| r[cs].parse::<u64>().unwrap() == c.seq).expect("the proxy received the last command");
-    let arrived: u64 = rows[from][ct].parse().unwrap();
+    let origin = rows[from][ct].parse::<u64>().unwrap().min(t_last);
     assert!(rows[from..].iter().any(|r| r[cd] == "1"), "no deadman after the last command");
     for r in &rows[from..] {
-        let age = r[ct].parse::<u64>().unwrap() - arrived;
+        let age = r[ct].parse::<u64>().unwrap() - origin;
         let halted = r[cf].parse::<f64>().unwrap() == 0.0;
-        assert_eq!((r[cd] == "1", halted), (age > deadman, age > deadman), "deadman {} and forward {} {:.1} ms after the last command arrived", r[cd], r[cf], age as f64 / 1e6);
+        assert_eq!((r[cd] == "1", halted), (age > deadman, age > deadman), "deadman {} and forward {} {:.1} ms after the last command", r[cd], r[cf], age as f64 / 1e6);
     }
     assert!(!m.lists_node("/teleop_robot_proxy"), "master still lists the proxy");
     let s: Value = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();

@@ -156,9 +156,6 @@ fn parse_case(s: &str) -> Result<Case, String> {
     s.parse()
 }
 
-/// The name a case configuration is shown by: the paper's S1 and S2 for those two, C2..C4
-/// otherwise (S1 = C1, S2 = C5).
-
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum StylusArg {
     Operator,
@@ -294,7 +291,8 @@ fn main() {
 fn load_case(common: &Common, case: Option<Case>) -> Result<(StackConfig, String), i32> {
     let mut cfg = load(common)?;
     let Some(case) = case else {
-        let label = Case::of(&cfg.mapping.case).system().name().to_string();
+        // the paper's S1/S2 for those two, C2..C4 otherwise; none of them: "custom"
+        let label = Case::of(&cfg.mapping.case).map_or("custom", |c| c.system().name()).to_string();
         return Ok((cfg, label));
     };
     cfg.mapping.case = case.config();

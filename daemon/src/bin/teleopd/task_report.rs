@@ -25,7 +25,6 @@ fn default_worlds() -> Vec<PathBuf> {
     ["default", "narrow", "far"].iter().map(|w| PathBuf::from(format!("config/worlds/{w}.toml"))).collect()
 }
 
-
 fn run_real(args: &Args, case: Case, world: &PathBuf) -> Result<TaskSummary> {
     let tmp = std::env::temp_dir().join(format!("teleop-task-{}-{}.json", std::process::id(), case.name()));
     let mut cmd = std::process::Command::new(std::env::current_exe()?);
@@ -70,7 +69,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                 daemon::lockstep::run_task(&s, world.clone(), args.seconds).map_err(|e| anyhow::anyhow!(e))?.summary
             };
             eprintln!("{name} {}: {:?}", case.name(), summary);
-            match Case::of(&case.config()) {
+            match case.c_name() {
                 Case::C1 => s1s2[0] = summary.t_task_s,
                 Case::C5 => s1s2[1] = summary.t_task_s,
                 _ => {}
@@ -79,7 +78,7 @@ pub fn run(mut args: Args) -> Result<i32> {
             writeln!(
                 md,
                 "| {name} | {} | {} | {t} | {} | {} | {:.3} | {:.2} |",
-                Case::of(&case.config()).system().label(),
+                case.system().label(),
                 if summary.completed { "yes" } else { "no" },
                 summary.mode_switches,
                 summary.collisions,
