@@ -95,13 +95,7 @@ impl Case {
 
     /// S1 is C1 and S2 is C5 (the same configurations): the other name, if the case has one.
     pub fn alias(self) -> Option<Case> {
-        match self {
-            Case::S1 => Some(Case::C1),
-            Case::C1 => Some(Case::S1),
-            Case::S2 => Some(Case::C5),
-            Case::C5 => Some(Case::S2),
-            _ => None,
-        }
+        [self.system(), self.c_name()].into_iter().find(|&c| c != self)
     }
 
     /// The name the paper's comparison uses: S1 or S2 where the case is one, else its C name.

@@ -9,6 +9,7 @@ use crate::mapping::{CaseMapping, ReferenceMap};
 use crate::stack::StackConfig;
 use crate::xi;
 use shm_types::{buttons, DeviceStatus, ForceCommand, MapperStatus, Mode, RobotCommand, RobotFeedback, StylusState, Xi};
+use shm_types::ipc::Sample;
 
 /// Everything one step produced, for the ports and for the recorder.
 #[derive(Debug, Clone, Copy, Default)]
@@ -33,7 +34,7 @@ pub struct Core {
     robot_stale_ns: u64,
     resume_ns: f64,
 
-    /// newest samples, each with where its age counts from: min(stamp, arrival)
+    /// newest samples, each with where its age counts from ([`Sample::age_origin`])
     stylus: Option<(StylusState, u64)>,
     feedback: Option<(RobotFeedback, u64)>,
     status: MapperStatus,
@@ -123,7 +124,7 @@ impl Core {
     /// `StylusStale`, or `Fault` for a device fault), and its buttons are ignored.
     pub fn on_stylus(&mut self, s: &StylusState, now_ns: u64) {
         if s.status != DeviceStatus::Ok as u32 {
-            self.stylus = Some((*s, s.stamp_ns.min(now_ns)));
+            self.stylus = Some((*s, s.age_origin(now_ns)));
             return;
         }
         let pressed = s.buttons & !self.buttons;
@@ -135,16 +136,15 @@ impl Core {
         if pressed & buttons::SECOND != 0 {
             self.gripper_open = !self.gripper_open;
         }
-        self.stylus = Some((*s, s.stamp_ns.min(now_ns)));
+        self.stylus = Some((*s, s.age_origin(now_ns)));
     }
 
     pub fn on_feedback(&mut self, f: &RobotFeedback, now_ns: u64) {
-        self.feedback = Some((*f, f.stamp_ns.min(now_ns)));
+        self.feedback = Some((*f, f.age_origin(now_ns)));
     }
 
-    /// A live stylus: its newest sample is recent and the device reported it `Ok`. An input's
-    /// age counts from its stamp (all processes share CLOCK_MONOTONIC) or its arrival, whichever
-    /// is earlier: after a stall of this loop an old sample is not fresh for another deadline.
+    /// A live stylus: its newest sample is recent (by [`Sample::age_origin`]) and the device
+    /// reported it `Ok`.
     pub fn stylus_fresh(&self, now_ns: u64) -> bool {
         matches!(self.stylus, Some((s, t)) if s.status == DeviceStatus::Ok as u32 && now_ns.saturating_sub(t) <= self.stylus_stale_ns)
     }

@@ -185,22 +185,25 @@ pub fn leave_rt_thread() {
     }
 }
 
-fn in_pool(p: *mut u8) -> bool {
-    SMALL.contains(p) || LARGE.contains(p)
+/// The class a pointer's block belongs to, if it is a pool block.
+fn class_of(p: *mut u8) -> Option<&'static Class> {
+    [&SMALL, &LARGE].into_iter().find(|c| c.contains(p))
+}
+
+/// The class that serves an allocation of this layout, if one does.
+fn class_for(layout: Layout) -> Option<&'static Class> {
+    if layout.align() > BLOCK_ALIGN {
+        return None;
+    }
+    [&SMALL, &LARGE].into_iter().find(|c| layout.size() <= c.block)
 }
 
 unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if ON_RT.with(|f| f.get()) {
-            if layout.align() <= BLOCK_ALIGN {
-                let class = if layout.size() <= SMALL.block { &SMALL } else { &LARGE };
-                if layout.size() <= class.block {
-                    let b = class.pop();
-                    if !b.is_null() {
-                        POOL_ALLOCS.fetch_add(1, Ordering::Relaxed);
-                        return b;
-                    }
-                }
+            if let Some(b) = class_for(layout).map(Class::pop).filter(|b| !b.is_null()) {
+                POOL_ALLOCS.fetch_add(1, Ordering::Relaxed);
+                return b;
             }
             HEAP_ALLOCS_ON_RT.fetch_add(1, Ordering::Relaxed);
         }
@@ -222,27 +225,23 @@ unsafe impl<A: GlobalAlloc> GlobalAlloc for RtAlloc<A> {
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        let on_rt = ON_RT.with(|f| f.get());
-        if SMALL.contains(ptr) {
-            // SAFETY: a live small block, freed once (GlobalAlloc's contract).
-            unsafe { SMALL.push(ptr, on_rt) }
-        } else if LARGE.contains(ptr) {
-            // SAFETY: as above, a large block.
-            unsafe { LARGE.push(ptr, on_rt) }
-        } else {
+        match class_of(ptr) {
+            // SAFETY: a live block of that class, freed once (GlobalAlloc's contract).
+            Some(c) => unsafe { c.push(ptr, ON_RT.with(|f| f.get())) },
             // SAFETY: not ours: it came from the inner allocator.
-            unsafe { self.inner.dealloc(ptr, layout) }
+            None => unsafe { self.inner.dealloc(ptr, layout) },
         }
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if !in_pool(ptr) && !ON_RT.with(|f| f.get()) {
-            // SAFETY: forwarded unchanged.
-            return unsafe { self.inner.realloc(ptr, layout, new_size) };
-        }
-        // Still fits its block: nothing to move (and no trip to the heap if the class is empty).
-        if (SMALL.contains(ptr) && new_size <= SMALL.block) || (LARGE.contains(ptr) && new_size <= LARGE.block) {
-            return ptr;
+        match class_of(ptr) {
+            None if !ON_RT.with(|f| f.get()) => {
+                // SAFETY: forwarded unchanged.
+                return unsafe { self.inner.realloc(ptr, layout, new_size) };
+            }
+            // Still fits its block: nothing to move (and no trip to the heap if the class is empty).
+            Some(c) if new_size <= c.block => return ptr,
+            _ => {}
         }
         // SAFETY: the layout rules of GlobalAlloc::realloc hold for the new layout.
         let new_layout = unsafe { Layout::from_size_align_unchecked(new_size, layout.align()) };
@@ -276,7 +275,7 @@ mod tests {
                 let small = a.alloc(lay(48));
                 let large = a.alloc(lay(960));
                 let huge = a.alloc(lay(8192));
-                assert!(SMALL.contains(small) && LARGE.contains(large) && !in_pool(huge));
+                assert!(SMALL.contains(small) && LARGE.contains(large) && class_of(huge).is_none());
                 let mid = stats();
                 assert_eq!((mid.pool_allocs - before.pool_allocs, mid.heap_allocs_on_rt - before.heap_allocs_on_rt), (2, 1));
                 // growing within its block stays in place; beyond it, moves to the next class
@@ -304,7 +303,7 @@ mod tests {
                 leave_rt_thread();
                 let after = stats();
                 let heap = a.alloc(lay(48));
-                assert!(!in_pool(heap), "after leave_rt_thread the heap serves");
+                assert!(class_of(heap).is_none(), "after leave_rt_thread the heap serves");
                 assert_eq!(stats(), after, "and nothing is counted");
                 a.dealloc(heap, lay(48));
             }

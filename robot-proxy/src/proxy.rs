@@ -4,6 +4,7 @@
 use crate::driver::{BaseTwist, DriverCommand, DriverState};
 use crate::kinematics::{self, YouBotParams};
 use shm_types::{driver_status, MapperStatus, RobotCommand, RobotFeedback};
+use shm_types::ipc::Sample;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProxyLimits {
@@ -27,7 +28,7 @@ pub struct ProxyCounts {
 pub struct Proxy {
     youbot: YouBotParams,
     limits: ProxyLimits,
-    /// newest accepted command and where its age counts from: min(stamp, arrival)
+    /// newest accepted command and where its age counts from ([`Sample::age_origin`])
     last: Option<(RobotCommand, u64)>,
     /// arm pose held while in deadman: where the arm was when commands stopped
     hold: Option<[f64; 5]>,
@@ -50,9 +51,9 @@ impl Proxy {
             self.counts.refused += 1;
             return;
         }
-        // Fresh from its stamp (all processes share CLOCK_MONOTONIC) or its arrival, whichever
-        // is earlier: a proxy that stalled must not give an old command a whole new deadman time.
-        self.last = Some((*cmd, cmd.stamp_ns.min(now_ns)));
+        // from its stamp, not its arrival: a proxy that stalled must not give an old command a
+        // whole new deadman time
+        self.last = Some((*cmd, cmd.age_origin(now_ns)));
     }
 
     pub fn deadman(&self, now_ns: u64) -> bool {

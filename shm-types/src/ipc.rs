@@ -117,6 +117,13 @@ pub trait Sample: Copy {
     fn seq(&self) -> u64;
     fn stamp_ns(&self) -> u64;
     fn validate(&self) -> Result<(), Invalid>;
+
+    /// Where the sample's age counts from when it arrives at `now_ns`: its stamp (all processes
+    /// share CLOCK_MONOTONIC) or its arrival, whichever is earlier. A receiver that stalled does
+    /// not give an old sample a whole new timeout, and a stamp ahead of arrival buys nothing.
+    fn age_origin(&self, now_ns: u64) -> u64 {
+        self.stamp_ns().min(now_ns)
+    }
 }
 
 macro_rules! impl_sample {

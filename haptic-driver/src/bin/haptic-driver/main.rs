@@ -290,18 +290,18 @@ fn mock_loop(device: &mut dyn HapticDevice, tick: &mut Tick, period: u64, t_star
     let mut next = t_start;
     tick.last_tick = t_start;
     let mut device_error = None;
-    while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
+    'ticks: while !process::stop_requested() && t_end.is_none_or(|e| next < e) {
         next += period;
         rt::sleep_until(next);
         let mut t0 = shm_types::now_ns();
         // Woken early by a signal: sleep the rest of this period (skipping it would lose a tick),
         // unless the signal asked us to stop.
-        while t0 < next && !process::stop_requested() {
+        while t0 < next {
+            if process::stop_requested() {
+                break 'ticks;
+            }
             rt::sleep_until(next);
             t0 = shm_types::now_ns();
-        }
-        if t0 < next {
-            continue;
         }
         let reading = match device.read((t0 - t_start) as f64 * 1e-9) {
             Ok(r) => r,
