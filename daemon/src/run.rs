@@ -1,7 +1,7 @@
 //! `teleopd run`: the mapping process. Wakes on every stylus sample (WaitSet, with the stylus
 //! deadline as watchdog so a silent stylus is noticed without a sample), computes with the
-//! newest robot feedback, answers with a force command (naming the stylus sample it answers)
-//! and a robot command. Per tick the loop neither logs nor allocates: it hands a `Row` and the
+//! newest robot feedback, answers with a force command (naming the stylus sample it answers,
+//! and notifying the haptic tick that may be waiting for it) and then a robot command. Per tick the loop neither logs nor allocates: it hands a `Row` and the
 //! rare status change to the recorder thread (`recorder.rs`) without waking it (it drains its
 //! queues every 10 ms), which writes and logs.
 
@@ -74,6 +74,7 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
     let mut feedback = Inbox::<RobotFeedback>::new(ipc.subscriber(&n.robot_feedback())?);
     let wake = ipc.listener(&n.stylus_event())?;
     let force_pub = ipc.publisher::<ForceCommand>(&n.force())?;
+    let answered = ipc.notifier(&n.force_event())?;
     let cmd_pub = ipc.publisher::<RobotCommand>(&n.robot_command())?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -85,6 +86,10 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
         .map_err(|e| anyhow::anyhow!("iceoryx2 waitset deadline: {e:?}"))?;
 
     let mut core = Mapper::new(&cfg);
+    // The answer path, measured where it ends: wake-up → force out, and stylus stamp → force out
+    // (the haptic tick's publish, the wake-up, the compute). Recording never allocates.
+    let new_h = || hdrhistogram::Histogram::<u64>::new_with_bounds(1, 10_000_000_000, 3).expect("histogram bounds");
+    let (mut wake_to_force, mut stylus_to_force) = (new_h(), new_h());
     let (mut published_force, mut published_cmd, mut send_errors) = (0u64, 0u64, 0u64);
     let mut last_status = core.status();
     let mut last_stylus: Option<StylusState> = None;
@@ -103,6 +108,14 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
         "teleopd running, status {}",
         last_status.name()
     );
+    // After the recorder thread is spawned: threads created later would inherit the policy.
+    // No mlockall: it would make every mapped page resident (+3.5 MiB) for page faults the
+    // loop does not take once warm.
+    let rtc = &cfg.mapping.realtime;
+    let rt = shm_types::rt::setup(false, rtc.rt_priority, (rtc.cpu >= 0).then_some(rtc.cpu as usize));
+    if !rt.errors.is_empty() {
+        tracing::warn!("teleopd runs without the real-time set-up of mapping.realtime: {}", rt.errors.join("; "));
+    }
     let mut sd = shm_types::notify::Notifier::from_env();
     sd.ready();
 
@@ -120,18 +133,15 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
             code = exit::IPC;
             break;
         }
+        // The force first: the haptic tick that sent this stylus sample may be waiting for its
+        // answer (same-tick closure). The robot command, the guard's state, the recorder and
+        // the logs come after it is out.
         let now = shm_types::now_ns();
+        let fresh = stylus.poll(now);
         let fb = feedback.poll(now);
         if let Some(fb) = &fb {
             core.on_feedback(fb, now);
-            // (a simulator has no guard to report)
-            let guarded = fb.has(driver_status::GUARDED);
-            if !fb.has(driver_status::SIMULATED) && last_guarded != Some(guarded) {
-                rec.event(Event::Guard { t: secs(now), guarded, first: last_guarded.is_none() });
-                last_guarded = Some(guarded);
-            }
         }
-        let fresh = stylus.poll(now);
         if let Some(s) = &fresh {
             core.on_stylus(s, now);
             last_stylus = Some(*s);
@@ -144,6 +154,12 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
         if force_due {
             if send(&force_pub, out.force).is_ok() {
                 published_force += 1;
+                if let Some(s) = &fresh {
+                    let out_ns = shm_types::now_ns();
+                    let _ = wake_to_force.record(out_ns.saturating_sub(now).max(1));
+                    let _ = stylus_to_force.record(out_ns.saturating_sub(s.stamp_ns).max(1));
+                }
+                let _ = answered.notify();
             } else {
                 send_errors += 1;
             }
@@ -152,6 +168,14 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
             published_cmd += 1;
         } else {
             send_errors += 1;
+        }
+        if let Some(fb) = &fb {
+            // (a simulator has no guard to report)
+            let guarded = fb.has(driver_status::GUARDED);
+            if !fb.has(driver_status::SIMULATED) && last_guarded != Some(guarded) {
+                rec.event(Event::Guard { t: secs(now), guarded, first: last_guarded.is_none() });
+                last_guarded = Some(guarded);
+            }
         }
         let t = secs(now);
         rec.row(Row::new(t, last_stylus.as_ref().filter(|_| live), &out));
@@ -199,6 +223,10 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
         tracing::warn!("rejected samples: stylus {}, robot feedback {}", sc.rejected, fc.rejected);
     }
     if let Some(path) = args.stats_json {
+        let us = |h: &hdrhistogram::Histogram<u64>| {
+            let q = |p: f64| h.value_at_quantile(p) as f64 / 1e3;
+            json!({ "n": h.len(), "p50": q(0.5), "p99": q(0.99), "p999": q(0.999), "max": h.max() as f64 / 1e3 })
+        };
         let s = json!({
             "process": "teleopd",
             "case": args.case,
@@ -209,11 +237,13 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
                 "robot_command": { "published": published_cmd },
             },
             "send_errors": send_errors,
+            "realtime": rt,
             "status_at_stop": MapperStatus::name(last_status),
             "status_changes": summary.status_changes,
             "faults": core.faults,
             "force_rejected": core.force_rejected,
             "mode_switches": core.mode_switches,
+            "answer_path_us": { "wake_to_force": us(&wake_to_force), "stylus_to_force": us(&stylus_to_force) },
             "record_file": args.record,
             "record_rows": summary.recorded,
             "record_error": summary.record_error,

@@ -35,6 +35,11 @@ pub struct HapticConfig {
     pub cpu: i32,
     /// force the device renders when it reports no nominal maximum, N (an Omni reports 3.3)
     pub nominal_max_force_n: f64,
+    /// how long a tick waits for the force answering its own stylus sample, µs (0: render the
+    /// newest force at once, which answers the previous tick at best); see [`crate::answer`]
+    pub answer_wait_us: f64,
+    /// how it waits: on teleopd's force event (`block`) or polling (`spin`)
+    pub answer_wait: crate::answer::WaitMode,
     pub omni: OmniParams,
     pub render: RenderParams,
     pub buttons: ButtonParams,
@@ -54,6 +59,8 @@ impl Default for HapticConfig {
             rt_priority: 80,
             cpu: -1,
             nominal_max_force_n: 3.3,
+            answer_wait_us: 500.0,
+            answer_wait: crate::answer::WaitMode::Block,
             omni: OmniParams::default(),
             render: RenderParams::default(),
             buttons: ButtonParams::default(),
@@ -76,6 +83,13 @@ impl HapticConfig {
         if !(self.nominal_max_force_n.is_finite() && self.nominal_max_force_n > 0.0) {
             return Err(ConfigError::new("haptic.nominal_max_force_n", "must be positive"));
         }
+        let period_us = 1e6 / self.rate_hz;
+        if !(self.answer_wait_us.is_finite() && (0.0..=0.8 * period_us).contains(&self.answer_wait_us)) {
+            return Err(ConfigError::new(
+                "haptic.answer_wait_us",
+                format!("must be within 0..{:.0} µs (0.8 of the {period_us:.0} µs period: the tick must still make its deadline)", 0.8 * period_us),
+            ));
+        }
         self.omni.validate("haptic.omni")?;
         self.render.validate("haptic.render")?;
         self.buttons.validate("haptic.buttons")?;
@@ -84,5 +98,9 @@ impl HapticConfig {
 
     pub fn period_ns(&self) -> u64 {
         (1e9 / self.rate_hz).round() as u64
+    }
+
+    pub fn answer_wait_ns(&self) -> u64 {
+        (self.answer_wait_us * 1e3).round() as u64
     }
 }

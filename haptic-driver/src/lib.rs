@@ -2,6 +2,7 @@
 //! of the 1 kHz device loop. The process (`src/bin/haptic-driver`) adds the clock, real-time
 //! set-up, the devices' I/O and shared memory.
 
+pub mod answer;
 pub mod buttons;
 pub mod calibrate;
 pub mod eval;

@@ -1,5 +1,6 @@
 //! The 1 kHz tick allocates nothing from the heap: the real tick code (device read,
-//! kinematics, stylus publish, wake-up notify, force receive, rendering, telemetry hand-off)
+//! kinematics, stylus publish, wake-up notify, the wait for this tick's answer on the force
+//! event, force receive, rendering, telemetry hand-off)
 //! run 10,000 times after a warm-up under the process's allocator (`rt_alloc::RtAlloc`) wrapped
 //! around a counting one. iceoryx2 0.10 asks for one small block per published sample; the
 //! real-time pool serves it, so nothing reaches the heap.
@@ -11,6 +12,7 @@ mod telemetry;
 #[allow(dead_code)]
 mod tick;
 
+use haptic_driver::answer::WaitMode;
 use haptic_driver::config::HapticConfig;
 use haptic_driver::device::{Clock, HapticDevice, MockDevice, ServoAction};
 use haptic_driver::pipeline::Pipeline;
@@ -43,12 +45,24 @@ fn ten_thousand_ticks_allocate_nothing() {
     let n = ipc.names.clone();
     let cfg = HapticConfig::default();
     let mut device = MockDevice::with_clock(Script::default_motion(), 3.3, 1, NoWait);
-    let (tele, tele_thread) = telemetry::spawn(shm_types::IpcConfig { prefix: prefix.clone(), ..Default::default() }, false, 4096, None, [0.0; 4]);
+    let budget_us = 20.0;
+    let (tele, tele_thread) = telemetry::spawn(
+        shm_types::IpcConfig { prefix: prefix.clone(), ..Default::default() },
+        false,
+        4096,
+        None,
+        [0.0; 4],
+        (budget_us, WaitMode::Block),
+    );
     let mut t = tick::Tick {
         pipe: Pipeline::new(&cfg, device.info().nominal_max_force_n),
         stylus_pub: ipc.publisher::<StylusState>(&n.stylus()).unwrap(),
         wake: ipc.notifier(&n.stylus_event()).unwrap(),
         forces: Inbox::<ForceCommand>::new(ipc.subscriber(&n.force()).unwrap()),
+        answered: Some(ipc.listener(&n.force_event()).unwrap()),
+        answer_wait_ns: (budget_us * 1e3) as u64,
+        answer_mode: WaitMode::Block,
+        answered_seq: 0,
         tele,
         period_ns: cfg.period_ns(),
         last_tick: 0,
@@ -58,6 +72,10 @@ fn ten_thousand_ticks_allocate_nothing() {
     };
     // The mapping process's side, in the same thread: a force answering each tick.
     let force_pub = ipc.publisher::<ForceCommand>(&n.force()).unwrap();
+    let answer = ipc.notifier(&n.force_event()).unwrap();
+    // Every other tick the force is already its own answer (no wait); the others find the
+    // previous sample's, wait on the force event for the whole budget and miss.
+    let mut stepped = 0u64;
     rt_alloc::init_pool();
     assert!(rt_alloc::enter_rt_thread());
     // Runs `ticks` ticks of the mock's own control loop; with `watch`, everything on this
@@ -73,10 +91,13 @@ fn ten_thousand_ticks_allocate_nothing() {
                     seq: first_seq + i,
                     stamp_ns: tk.now_ns,
                     status: MapperStatus::Running as u32,
+                    stylus_seq: stepped + 1 - (i % 2),
                     f_e: [0.5, -0.2, 0.1],
                     ..Default::default()
                 };
                 send(&force_pub, cmd).unwrap();
+                let _ = answer.notify();
+                stepped += 1;
                 alloc_count::watch(watch);
                 let f = t.step(tk.now_ns, tk.deadline_ns, tk.reading.as_ref().unwrap());
                 i += 1;
@@ -101,4 +122,7 @@ fn ten_thousand_ticks_allocate_nothing() {
     let summary = tele_thread.join().unwrap();
     // the stopping tick of each run stepped too, but rendered nothing
     assert_eq!(summary.ticks + summary.telemetry_dropped, 11_000);
+    // both paths ran: answers in at once, and waits that missed
+    let st = &summary.same_tick;
+    assert!(st.same_tick_ticks >= 5_000 && st.misses >= 5_000, "{st:?}");
 }

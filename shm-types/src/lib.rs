@@ -22,6 +22,7 @@ pub mod offthread;
 pub mod process;
 pub mod recorded;
 pub mod rng;
+pub mod rt;
 mod services;
 mod validity;
 

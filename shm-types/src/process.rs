@@ -94,7 +94,7 @@ pub fn read_config_text(path: Option<&Path>) -> Result<String, ConfigError> {
             .map_err(|e| ConfigError::new("--config", format!("cannot read {}: {e}", p.display())))?,
         None => String::new(),
     };
-    let table: toml::Table = toml::from_str(&text).map_err(|e| toml_error(&e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| toml_error(&text, &e))?;
     for key in table.keys() {
         if !KNOWN_SECTIONS.contains(&key.as_str()) {
             return Err(ConfigError::new(key.clone(), format!("unknown section; expected one of {KNOWN_SECTIONS:?}")));
@@ -103,18 +103,35 @@ pub fn read_config_text(path: Option<&Path>) -> Result<String, ConfigError> {
     Ok(text)
 }
 
-/// A toml/serde error turned into a [`ConfigError`] naming the key where toml can tell it.
-pub fn toml_error(e: &toml::de::Error) -> ConfigError {
+/// A toml/serde error in `text` turned into a [`ConfigError`] naming the key: the field serde
+/// names (unknown or missing), else the key whose value the error points at (a bad type or an
+/// unknown variant), as `section.key`.
+pub fn toml_error(text: &str, e: &toml::de::Error) -> ConfigError {
     let msg = e.message().to_string();
     // serde names unknown fields as "unknown field `x`": keep that key visible first.
-    let key = msg
-        .split('`')
-        .nth(1)
-        .filter(|_| msg.starts_with("unknown field") || msg.starts_with("missing field"))
-        .unwrap_or("(file)")
-        .to_string();
+    let named = msg.split('`').nth(1).filter(|_| msg.starts_with("unknown field") || msg.starts_with("missing field"));
+    let key = named.map(str::to_owned).or_else(|| e.span().and_then(|s| key_at(text, s.start))).unwrap_or_else(|| "(file)".into());
     let at = e.span().map(|s| format!(" (at byte {})", s.start)).unwrap_or_default();
     ConfigError::new(key, format!("{msg}{at}"))
+}
+
+/// The dotted key whose value covers byte `at`: the nearest `key =` line at or above it, under
+/// the nearest `[section]` header above that.
+fn key_at(text: &str, at: usize) -> Option<String> {
+    let before = text.get(..at.min(text.len()))?;
+    let mut lines = before.lines().rev();
+    let key = lines.by_ref().find_map(|l| {
+        let l = l.trim_start();
+        (!l.starts_with('#') && !l.starts_with('[')).then(|| l.split_once('=')).flatten().map(|(k, _)| k.trim().to_owned())
+    })?;
+    let section = lines.find_map(|l| {
+        let l = l.trim();
+        l.strip_prefix('[').and_then(|r| r.split(']').next()).map(|s| s.trim_matches(|c| c == '[' || c == ' ').to_owned())
+    });
+    Some(match section {
+        Some(s) if !s.is_empty() => format!("{s}.{key}"),
+        _ => key,
+    })
 }
 
 /// Runs an evaluator over JSON lines: one answer line per input line, `{"error": ..}` for a
@@ -177,6 +194,28 @@ pub mod input {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bad_value_is_named_by_its_section_and_key() {
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Inner {
+            mode: bool,
+            list: Vec<f64>,
+        }
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct File {
+            a: Inner,
+        }
+        for (text, key) in [
+            ("[a]\nlist = [1.0]\nmode = \"x\"\n", "a.mode"),
+            ("# c\n[a]\nmode = true\nlist = [\n 1.0,\n \"y\",\n]\n", "a.list"),
+        ] {
+            let e = toml::from_str::<File>(text).unwrap_err();
+            assert_eq!(toml_error(text, &e).key, key, "{text:?}: {e}");
+        }
+    }
 
     #[test]
     fn eval_lines_answers_each_line_and_counts_failures() {

@@ -23,6 +23,10 @@ impl ServiceNames {
     pub fn force(&self) -> String {
         self.name("force")
     }
+    /// event that wakes the haptic loop when teleopd's force answering a stylus sample is out
+    pub fn force_event(&self) -> String {
+        self.name("force/event")
+    }
     /// [`crate::RobotCommand`], latest value
     pub fn robot_command(&self) -> String {
         self.name("robot_command")

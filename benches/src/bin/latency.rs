@@ -2,7 +2,7 @@
 //! transports on the same machine (BENCHMARKS.md explains the method).
 //!
 //! ```text
-//! teleop-latency [--seconds N] [--json FILE] [--rate-hz 1000] [--phases stack,raw,ros1,robot-sim,robot-ros1,jitter,view]
+//! teleop-latency [--seconds N] [--json FILE] [--rate-hz 1000] [--phases stack,raw,ros1,robot-sim,robot-ros1,jitter,view,same-tick]
 //! teleop-latency --median-of RUN.json... [--json MEDIANS.json] [--markdown MEDIANS.md]
 //! ```
 //!
@@ -48,8 +48,9 @@ struct Cli {
     /// whole stack at 1 kHz: haptic period jitter, cyclictest, and each process's CPU share and
     /// peak RSS), view (the jitter run twice, side by side: without the live view, and with it
     /// serving one page in headless Chromium and a client that stops reading; the view's CPU
-    /// share and RSS)
-    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter")]
+    /// share and RSS), same-tick (the jitter run with the haptic tick's answer wait off and on,
+    /// then cyclictest: same-tick fraction, wait, jitter against cyclictest)
+    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter,same-tick")]
     phases: Vec<String>,
     /// discarded start of each round-trip phase, s
     #[arg(long, default_value_t = 1.0)]
@@ -424,17 +425,21 @@ fn percentiles(v: &Value) -> Option<Summary> {
 /// The whole stack at 1 kHz (haptic-driver on the mock device, teleopd, robot-proxy on the
 /// simulator) for `seconds`: the haptic loop's own period statistics, and each process's CPU
 /// share and peak RSS from /proc.
-fn jitter_phase(cx: &mut Ctx, with_view: bool) -> Result<Jitter> {
+/// `haptic_extra`: more arguments for haptic-driver (the same-tick phase's `--answer-wait-us`).
+fn jitter_phase(cx: &mut Ctx, with_view: bool, haptic_extra: &[&str]) -> Result<Jitter> {
     let cli = cx.cli;
     let p = cx.prefix("j");
     let stats = cx.dir.join(format!("haptic-{p}.json"));
+    let t_stats = cx.dir.join(format!("teleopd-{p}.json"));
     let secs = format!("{}", cli.seconds + cli.warmup);
     let mut proxy = cx.start("robot-proxy", &p, &[], &[])?;
-    let mut teleopd = cx.start("teleopd", &p, &[], &[])?;
+    let mut teleopd = cx.start("teleopd", &p, &["--stats-json", t_stats.to_str().unwrap_or_default()], &[])?;
     std::thread::sleep(Duration::from_millis(300));
     let load = if with_view { Some(ViewLoad::start(cx, &p)?) } else { None };
     let t_start = Instant::now();
-    let mut haptic = cx.start("haptic-driver", &p, &["--seconds", &secs, "--stats-json", stats.to_str().unwrap_or_default()], &[])?;
+    let mut args = vec!["--seconds", &secs, "--stats-json", stats.to_str().unwrap_or_default()];
+    args.extend_from_slice(haptic_extra);
+    let mut haptic = cx.start("haptic-driver", &p, &args, &[])?;
     std::thread::sleep(Duration::from_secs_f64(cli.warmup));
     check_alive(&mut [&mut proxy, &mut teleopd, &mut haptic])?;
     let mut pids = vec![("haptic-driver", haptic.pid()), ("teleopd", teleopd.pid()), ("robot-proxy", proxy.pid())];
@@ -476,8 +481,14 @@ fn jitter_phase(cx: &mut Ctx, with_view: bool) -> Result<Jitter> {
     let nominal = 1e6 / 1000.0; // the default haptic.rate_hz
     let mut jitter = period.minus(nominal);
     jitter.n = v["haptic_loop"]["ticks"].as_u64().unwrap_or(0);
+    let answer_path = std::fs::read_to_string(&t_stats)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .map_or(Value::Null, |t| t["answer_path_us"].clone());
     Ok(Jitter {
         haptic: json!({
+            "same_tick": v["haptic_loop"]["same_tick"],
+            "teleopd_answer_path_us": answer_path,
             "period_us": v["haptic_loop"]["period_us"],
             "compute_us": v["haptic_loop"]["compute_us"],
             "ticks": v["haptic_loop"]["ticks"],
@@ -537,7 +548,7 @@ fn machine() -> Value {
 }
 
 fn harness(cli: &Cli) -> Result<()> {
-    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view"];
+    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view", "same-tick"];
     for p in &cli.phases {
         if !known.contains(&p.as_str()) {
             bail!("unknown phase `{p}` (known: {})", known.join(", "));
@@ -554,7 +565,7 @@ fn harness(cli: &Cli) -> Result<()> {
     if want("ros1") || want("robot-ros1") {
         procs::tool("rosmaster", "python3-rosmaster")?;
     }
-    if want("jitter") {
+    if want("jitter") || want("same-tick") {
         procs::tool("cyclictest", "rt-tests")?;
     }
     if want("view") {
@@ -619,7 +630,7 @@ fn harness(cli: &Cli) -> Result<()> {
     let (mut jit, mut cyc) = (None, None);
     if want("jitter") {
         println!("  full stack at 1 kHz: haptic loop period, CPU, RSS ...");
-        match jitter_phase(&mut cx, false) {
+        match jitter_phase(&mut cx, false, &[]) {
             Ok(j) => jit = Some(j),
             Err(e) => cx.fail("jitter", e),
         }
@@ -633,9 +644,58 @@ fn harness(cli: &Cli) -> Result<()> {
     let mut views: Option<(Jitter, Jitter)> = None;
     if want("view") {
         println!("  full stack at 1 kHz, without and with the live view (a page open, a stalled client) ...");
-        match jitter_phase(&mut cx, false).and_then(|a| Ok((a, jitter_phase(&mut cx, true)?))) {
+        match jitter_phase(&mut cx, false, &[]).and_then(|a| Ok((a, jitter_phase(&mut cx, true, &[])?))) {
             Ok(v) => views = Some(v),
             Err(e) => cx.fail("view", e),
+        }
+    }
+    // Same-tick closure: the stack at 1 kHz with the wait off and on (the configured budget),
+    // one after the other, and cyclictest after them, all against the same floor.
+    let mut same_tick = Value::Null;
+    if want("same-tick") {
+        println!("  full stack at 1 kHz, same-tick wait off and on, then cyclictest ...");
+        let r = jitter_phase(&mut cx, false, &["--answer-wait-us", "0"]).and_then(|off| {
+            let on = jitter_phase(&mut cx, false, &[])?;
+            let (cyc, _) = cyclictest::run(cli.rt_priority, (1e6 / 1000.0) as u64, (cli.seconds * 1000.0) as u64, None)?;
+            Ok((off, on, cyc))
+        });
+        match r {
+            Ok((off, on, cyc)) => {
+                let side = |j: &Jitter| {
+                    let st = &j.haptic["same_tick"];
+                    json!({
+                        "fraction": st["fraction"],
+                        "misses": st["misses"],
+                        "live_ticks": st["live_ticks"],
+                        "wait_us": st["wait_us"],
+                        "lag_ticks": st["lag_ticks"],
+                        "budget_us": st["budget_us"],
+                        "mode": st["mode"],
+                        "jitter_us": sj(&Some((j.jitter, 0))),
+                        "jitter_over_cyclictest_p999": ratio(j.jitter.p999, cyc.p999),
+                        "overruns": j.haptic["overruns"],
+                        "teleopd_answer_path_us": j.haptic["teleopd_answer_path_us"],
+                        "resources": j.resources,
+                    })
+                };
+                println!();
+                println!("  {:<34} {:>9} {:>9} {:>9} {:>12} {:>12}", "same-tick closure", "fraction", "wait p50", "wait p99", "jitter p99.9", "/cyclictest");
+                for (name, j) in [("wait off", &off), ("wait on", &on)] {
+                    let st = &j.haptic["same_tick"];
+                    let f = |k: &str| st["wait_us"][k].as_f64().unwrap_or(f64::NAN);
+                    println!(
+                        "  {name:<34} {:>9.4} {:>9.1} {:>9.1} {:>12.1} {:>12.2}",
+                        st["fraction"].as_f64().unwrap_or(f64::NAN),
+                        f("p50"),
+                        f("p99"),
+                        j.jitter.p999,
+                        ratio(j.jitter.p999, cyc.p999)
+                    );
+                }
+                println!("  cyclictest p99.9 {:.1} us", cyc.p999);
+                same_tick = json!({ "off": side(&off), "on": side(&on), "cyclictest_us": sj(&Some((cyc, 0))) });
+            }
+            Err(e) => cx.fail("same-tick", e),
         }
     }
     let load_after = procs::loadavg();
@@ -739,6 +799,7 @@ fn harness(cli: &Cli) -> Result<()> {
             "haptic_with": b.haptic,
             "resources_with": b.resources,
         })),
+        "same_tick": same_tick,
         "settings": { "seconds": cli.seconds, "rate_hz": cli.rate_hz, "rt_priority": cli.rt_priority, "ros1_peer": cli.ros1_peer, "warmup_s": cli.warmup, "phases": cli.phases },
         "machine": machine(),
         "load_average": { "before": load_before, "after": load_after },

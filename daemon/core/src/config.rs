@@ -27,6 +27,39 @@ pub struct MappingConfig {
     pub case: CaseConfig,
     /// `[mapping.supervision]`: input deadlines
     pub supervision: SupervisionConfig,
+    /// `[mapping.realtime]`: how teleopd's loop thread is scheduled
+    pub realtime: RealtimeConfig,
+}
+
+/// `[mapping.realtime]`: teleopd wakes on every stylus sample and the haptic tick may be waiting
+/// for its answer (`haptic.answer_wait_us`), so its loop thread runs under SCHED_FIFO, below
+/// the haptic loop: a busy machine then cannot delay the answer behind ordinary work.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority of the loop thread (0: normal scheduling); keep it below
+    /// `haptic.rt_priority`. Without the right to it teleopd warns and runs at normal priority.
+    pub rt_priority: i32,
+    /// pin the loop thread to this CPU (-1: no pinning)
+    pub cpu: i32,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        Self { rt_priority: 70, cpu: -1 }
+    }
+}
+
+impl RealtimeConfig {
+    pub fn validate(&self, p: &str) -> Result<(), ConfigError> {
+        if !(0..=98).contains(&self.rt_priority) {
+            return Err(ConfigError::new(format!("{p}.rt_priority"), "a SCHED_FIFO priority 1..98, or 0 for normal scheduling"));
+        }
+        if self.cpu < -1 {
+            return Err(ConfigError::new(format!("{p}.cpu"), "a CPU index, or -1 for no pinning"));
+        }
+        Ok(())
+    }
 }
 
 impl MappingConfig {
@@ -61,7 +94,8 @@ impl MappingConfig {
         }
         self.feedback.validate(&format!("{key_prefix}.feedback"))?;
         self.constant_scale.validate(&format!("{key_prefix}.constant_scale"))?;
-        self.supervision.validate(&format!("{key_prefix}.supervision"))
+        self.supervision.validate(&format!("{key_prefix}.supervision"))?;
+        self.realtime.validate(&format!("{key_prefix}.realtime"))
     }
 
     /// The mapping the case selects, sized by the devices' ranges. Validates first (keys under
@@ -110,8 +144,8 @@ impl TeleopdConfig {
 
     /// The configuration a file's text gives (not validated).
     pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let view: FileView = toml::from_str(text).map_err(|e| process::toml_error(&e))?;
-        let table: toml::Table = toml::from_str(text).map_err(|e| process::toml_error(&e))?;
+        let view: FileView = toml::from_str(text).map_err(|e| process::toml_error(text, &e))?;
+        let table: toml::Table = toml::from_str(text).map_err(|e| process::toml_error(text, &e))?;
         Ok(Self { ipc: view.ipc, mapping: view.mapping, devices: DeviceRanges::from_file(&table)? })
     }
 

@@ -23,7 +23,7 @@ impl StackConfig {
     /// Reads and validates the file (None: built-in defaults); `prefix` overrides `ipc.prefix`.
     pub fn load(path: Option<&Path>, prefix: Option<&str>) -> Result<Self, ConfigError> {
         let text = process::read_config_text(path)?;
-        let mut cfg: StackConfig = toml::from_str(&text).map_err(|e| process::toml_error(&e))?;
+        let mut cfg: StackConfig = toml::from_str(&text).map_err(|e| process::toml_error(&text, &e))?;
         if let Some(p) = prefix {
             cfg.ipc.prefix = p.to_owned();
         }
@@ -135,6 +135,9 @@ mod tests {
     fn errors_name_the_key_in_every_section() {
         assert_eq!(load_str("[mapping.switching]\nd1 = 0.5\n").unwrap_err().key, "mapping.switching.d1");
         assert_eq!(load_str("[haptic]\nrate_hz = 5.0\n").unwrap_err().key, "haptic.rate_hz");
+        assert_eq!(load_str("[haptic]\nanswer_wait_us = 900.0\n").unwrap_err().key, "haptic.answer_wait_us");
+        assert_eq!(load_str("[haptic]\nanswer_wait = \"sleep\"\n").unwrap_err().key, "haptic.answer_wait");
+        assert_eq!(load_str("[mapping.realtime]\nrt_priority = 99\n").unwrap_err().key, "mapping.realtime.rt_priority");
         assert_eq!(load_str("[robot]\ndeadman_ms = 1.0\n").unwrap_err().key, "robot.deadman_ms");
         assert_eq!(load_str("[ipc]\nprefix = \"a b\"\n").unwrap_err().key, "ipc.prefix");
         assert_eq!(load_str("[haptic.render]\nmax_force_n = -1.0\n").unwrap_err().key, "haptic.render.max_force_n");

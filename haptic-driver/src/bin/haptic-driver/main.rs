@@ -1,7 +1,6 @@
 //! haptic-driver: the 1 kHz device loop (`run`), device discovery (`probe`), evaluators (`eval`).
 
 mod operated;
-mod rt;
 mod telemetry;
 mod tick;
 
@@ -14,6 +13,7 @@ static GLOBAL: haptic_driver::rt_alloc::RtAlloc = haptic_driver::rt_alloc::RtAll
 
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
+use haptic_driver::answer::WaitMode;
 use haptic_driver::config::{DeviceKind, HapticConfig};
 use haptic_driver::device::{openhaptics, HapticDevice, MockDevice, ServoAction};
 use haptic_driver::operator::{Operator, Switching};
@@ -64,6 +64,13 @@ enum Cmd {
         /// run without real-time priority if it cannot be had (recorded in the stats)
         #[arg(long)]
         allow_non_rt: bool,
+        /// how long a tick waits for the force answering its own sample, µs (overrides
+        /// `haptic.answer_wait_us`; 0 renders the newest force at once)
+        #[arg(long)]
+        answer_wait_us: Option<f64>,
+        /// how it waits (overrides `haptic.answer_wait`)
+        #[arg(long)]
+        answer_wait: Option<WaitArg>,
         /// stop after this many seconds
         #[arg(long)]
         seconds: Option<f64>,
@@ -113,6 +120,21 @@ enum Device {
 }
 
 #[derive(Clone, Copy, ValueEnum)]
+enum WaitArg {
+    Block,
+    Spin,
+}
+
+impl WaitArg {
+    fn mode(self) -> WaitMode {
+        match self {
+            WaitArg::Block => WaitMode::Block,
+            WaitArg::Spin => WaitMode::Spin,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
 enum OperatorArg {
     Manual,
     Automatic,
@@ -157,7 +179,7 @@ struct FileView {
 
 fn load(path: Option<&Path>, prefix: Option<&str>) -> Result<(IpcConfig, HapticConfig), ConfigError> {
     let text = process::read_config_text(path)?;
-    let mut v: FileView = toml::from_str(&text).map_err(|e| process::toml_error(&e))?;
+    let mut v: FileView = toml::from_str(&text).map_err(|e| process::toml_error(&text, &e))?;
     if let Some(p) = prefix {
         v.ipc.prefix = p.to_owned();
     }
@@ -187,6 +209,8 @@ fn main() {
             hd_library,
             device_name,
             allow_non_rt,
+            answer_wait_us,
+            answer_wait,
             seconds,
             stats_json,
             record,
@@ -196,7 +220,17 @@ fn main() {
                 process::die_with_parent();
             }
             process::install_signal_handlers();
-            match load(config.as_deref(), prefix.as_deref()) {
+            let loaded = load(config.as_deref(), prefix.as_deref()).and_then(|(ipc, mut cfg)| {
+                if let Some(w) = answer_wait_us {
+                    cfg.answer_wait_us = w;
+                }
+                if let Some(m) = answer_wait {
+                    cfg.answer_wait = m.mode();
+                }
+                // the command line's values answer to the same rules as the file's
+                cfg.validate().map(|_| (ipc, cfg))
+            });
+            match loaded {
                 Err(e) => {
                     eprintln!("haptic-driver: {e}");
                     exit::CONFIG
@@ -452,7 +486,7 @@ fn run(
     };
     let info = device.info();
 
-    let rt = rt::setup(cfg.rt_priority, (cfg.cpu >= 0).then_some(cfg.cpu as usize));
+    let rt = shm_types::rt::setup(true, cfg.rt_priority, (cfg.cpu >= 0).then_some(cfg.cpu as usize));
     if !rt.realtime() {
         if !allow_non_rt {
             eprintln!(
@@ -466,12 +500,17 @@ fn run(
         tracing::warn!("RUNNING WITHOUT REAL-TIME PRIORITY (--allow-non-rt): {}", rt.errors.join("; "));
     }
     let reach = haptic_driver::calibrate::model_reach(&cfg.omni);
-    let (tele, tele_thread) = telemetry::spawn(ipc_cfg.clone(), rt.realtime(), 4096, record, reach);
+    let (tele, tele_thread) = telemetry::spawn(ipc_cfg.clone(), rt.realtime(), 4096, record, reach, (cfg.answer_wait_us, cfg.answer_wait));
+    let block = cfg.answer_wait == WaitMode::Block && cfg.answer_wait_ns() > 0;
     let mut tick = Tick {
         pipe: Pipeline::new(cfg, info.nominal_max_force_n),
         stylus_pub: ipc.publisher::<StylusState>(&n.stylus())?,
         wake: ipc.notifier(&n.stylus_event())?,
         forces: Inbox::<ForceCommand>::new(ipc.subscriber(&n.force())?),
+        answered: if block { Some(ipc.listener(&n.force_event())?) } else { None },
+        answer_wait_ns: cfg.answer_wait_ns(),
+        answer_mode: cfg.answer_wait,
+        answered_seq: 0,
         tele,
         period_ns: cfg.period_ns(),
         last_tick: 0,
@@ -530,10 +569,12 @@ fn run(
             "send_errors": send_errors,
             "device": info,
         });
+        // `teleopd demo` merges "summary" into its own
+        let st = &summary.same_tick;
+        s["summary"] = json!({ "same_tick_fraction": st.fraction, "answer_wait_us": { "p50": st.wait_us.p50, "p99": st.wait_us.p99 } });
         if let Some(op) = report.source {
             s["operator"] = op.clone();
-            // `teleopd demo` merges "summary" into its own
-            s["summary"] = json!({ "operator": op });
+            s["summary"]["operator"] = op;
         }
         std::fs::write(path, s.to_string())?;
     }

@@ -27,6 +27,13 @@ pub struct TickRecord {
     pub force_received: bool,
     pub force_rejected: u64,
     pub force_stale: bool,
+    /// the rendered force answers this tick's own sample
+    pub same_tick: bool,
+    /// the tick waited for its answer, `wait_ns` long
+    pub waited: bool,
+    pub wait_ns: u64,
+    /// this sample's seq minus the seq the rendered force answers (u64::MAX when stale)
+    pub lag_ticks: u64,
 }
 
 /// The real-time side's handle: never blocks, never allocates.
@@ -51,6 +58,26 @@ pub struct LoopSummary {
     pub stale_ticks: u64,
     pub telemetry_dropped: u64,
     pub realtime: bool,
+    pub same_tick: SameTick,
+}
+
+/// Same-tick closure over the ticks whose force was live (not stale).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct SameTick {
+    /// `same_tick_ticks / live_ticks`
+    pub fraction: f64,
+    pub live_ticks: u64,
+    pub same_tick_ticks: u64,
+    /// ticks that waited for their answer
+    pub waits: u64,
+    /// ticks that waited and still rendered an older force
+    pub misses: u64,
+    /// the wait of every live tick (0 when the answer was in at once or no wait was due)
+    pub wait_us: Percentiles,
+    /// sample seq minus the seq the rendered force answers, live ticks
+    pub lag_ticks: Percentiles,
+    pub budget_us: f64,
+    pub mode: haptic_driver::answer::WaitMode,
 }
 
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -78,10 +105,11 @@ pub fn spawn(
     capacity: usize,
     record: Option<std::path::PathBuf>,
     reach: [f64; 4],
+    answer: (f64, haptic_driver::answer::WaitMode),
 ) -> (TelemetryTx, JoinHandle<LoopSummary>) {
     let (lane, rx) = offthread::lane(capacity);
     let dropped = lane.drop_counter();
-    let h = offthread::spawn("haptic-telemetry", offthread::PERIOD, move || Telemetry::new(rx, dropped, &ipc_cfg, realtime, record, reach))
+    let h = offthread::spawn("haptic-telemetry", offthread::PERIOD, move || Telemetry::new(rx, dropped, &ipc_cfg, realtime, record, reach, answer))
         .expect("spawn telemetry thread");
     (TelemetryTx(lane), h)
 }
@@ -92,6 +120,8 @@ struct Telemetry {
     rec: Option<BufWriter<std::fs::File>>,
     period: Histogram<u64>,
     compute: Histogram<u64>,
+    wait: Histogram<u64>,
+    lag: Histogram<u64>,
     sum: LoopSummary,
     // Its own node: iceoryx2 ports stay on the thread that made them.
     _ipc: Option<Ipc>,
@@ -114,11 +144,12 @@ impl Telemetry {
         realtime: bool,
         record: Option<std::path::PathBuf>,
         reach: [f64; 4],
+        answer: (f64, haptic_driver::answer::WaitMode),
     ) -> Self {
         let rec = record.and_then(|p| match std::fs::File::create(&p) {
             Ok(f) => {
                 let mut w = BufWriter::new(f);
-                let _ = writeln!(w, "t_ns,stylus_seq,fx,fy,fz,period_ns,compute_ns");
+                let _ = writeln!(w, "t_ns,stylus_seq,fx,fy,fz,period_ns,compute_ns,same_tick,wait_ns");
                 Some(w)
             }
             Err(e) => {
@@ -136,7 +167,13 @@ impl Telemetry {
             rec,
             period: new_h(),
             compute: new_h(),
-            sum: LoopSummary { realtime, ..Default::default() },
+            wait: new_h(),
+            lag: Histogram::<u64>::new_with_bounds(1, 1_000_000, 3).expect("histogram bounds"),
+            sum: LoopSummary {
+                realtime,
+                same_tick: SameTick { budget_us: answer.0, mode: answer.1, ..Default::default() },
+                ..Default::default()
+            },
             _ipc: ipc,
             stats_pub,
             seq: 0,
@@ -150,7 +187,11 @@ impl Telemetry {
     fn take(&mut self, r: TickRecord) {
         if let Some(w) = self.rec.as_mut() {
             let f = r.force;
-            let _ = writeln!(w, "{},{},{:.6},{:.6},{:.6},{},{}", r.t_ns, r.stylus_seq, f[0], f[1], f[2], r.period_ns, r.compute_ns);
+            let _ = writeln!(
+                w,
+                "{},{},{:.6},{:.6},{:.6},{},{},{},{}",
+                r.t_ns, r.stylus_seq, f[0], f[1], f[2], r.period_ns, r.compute_ns, r.same_tick as u8, r.wait_ns
+            );
         }
         let sum = &mut self.sum;
         sum.ticks += 1;
@@ -162,10 +203,35 @@ impl Telemetry {
         sum.forces_received += r.force_received as u64;
         sum.forces_rejected += r.force_rejected;
         sum.stale_ticks += r.force_stale as u64;
+        if !r.force_stale {
+            let st = &mut sum.same_tick;
+            st.live_ticks += 1;
+            st.same_tick_ticks += r.same_tick as u64;
+            st.waits += r.waited as u64;
+            st.misses += (r.waited && !r.same_tick) as u64;
+            // histograms start at 1: a zero wait records as 1 ns, a lag as lag + 1
+            let _ = self.wait.record(r.wait_ns.max(1));
+            let _ = self.lag.record(r.lag_ticks.saturating_add(1).min(1_000_000));
+        }
+    }
+
+    fn same_tick_now(&mut self) {
+        let st = &mut self.sum.same_tick;
+        st.fraction = if st.live_ticks > 0 { st.same_tick_ticks as f64 / st.live_ticks as f64 } else { 0.0 };
+        st.wait_us = pct(&self.wait);
+        let h = &self.lag;
+        let q = |v: u64| v.saturating_sub(1) as f64;
+        st.lag_ticks = Percentiles {
+            p50: q(h.value_at_quantile(0.5)),
+            p99: q(h.value_at_quantile(0.99)),
+            p999: q(h.value_at_quantile(0.999)),
+            max: q(h.max()),
+        };
     }
 
     fn report(&mut self) {
         self.seq += 1;
+        self.same_tick_now();
         let (sum, p, c) = (&self.sum, pct(&self.period), pct(&self.compute));
         tracing::info!(
             ticks = sum.ticks,
@@ -192,6 +258,9 @@ impl Telemetry {
                     forces_stale: sum.stale_ticks,
                     telemetry_dropped: sum.telemetry_dropped,
                     reach: self.reach,
+                    same_tick_fraction: sum.same_tick.fraction,
+                    answer_wait_p50_us: sum.same_tick.wait_us.p50,
+                    answer_wait_p99_us: sum.same_tick.wait_us.p99,
                     ..Default::default()
                 },
             );
@@ -223,6 +292,7 @@ impl Companion for Telemetry {
         self.sum.telemetry_dropped = self.dropped.load(Ordering::Relaxed);
         self.sum.period_us = pct(&self.period);
         self.sum.compute_us = pct(&self.compute);
+        self.same_tick_now();
         self.sum
     }
 }

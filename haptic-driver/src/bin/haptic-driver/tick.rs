@@ -1,24 +1,66 @@
 //! The shared-memory side of one haptic tick, the same for every backend.
 
 use crate::telemetry::{self, TickRecord};
+use haptic_driver::answer::{self, AnswerPort, WaitMode};
 use haptic_driver::device::Reading;
 use haptic_driver::pipeline::Pipeline;
-use shm_types::ipc::{send, Inbox};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::FileDescriptorBased;
+use shm_types::ipc::{send, Inbox, Svc};
 use shm_types::{DeviceStatus, ForceCommand, StylusState};
 
 /// The shared-memory side of one tick, the same for every backend: publish the stylus sample,
-/// take the newest force command, hand telemetry over. No allocation, no lock, no log.
+/// wait (up to the budget) for the force answering it, hand telemetry over. No allocation, no
+/// lock, no log.
 pub struct Tick {
     pub pipe: Pipeline,
     pub stylus_pub: shm_types::ipc::Pub<StylusState>,
-    pub wake: iceoryx2::port::notifier::Notifier<shm_types::ipc::Svc>,
+    pub wake: iceoryx2::port::notifier::Notifier<Svc>,
     pub forces: Inbox<ForceCommand>,
+    /// teleopd's force event; only with [`WaitMode::Block`] and a budget (unread, its
+    /// notifications would pile up in the socket)
+    pub answered: Option<Listener<Svc>>,
+    pub answer_wait_ns: u64,
+    pub answer_mode: WaitMode,
     pub tele: telemetry::TelemetryTx,
     pub period_ns: u64,
     pub last_tick: u64,
     pub published: u64,
     pub send_errors: u64,
     pub rejected_before: u64,
+    /// the stylus sample the rendered force answers
+    pub answered_seq: u64,
+}
+
+/// The force port as [`answer::await_answer`] sees it.
+struct Port<'a> {
+    forces: &'a mut Inbox<ForceCommand>,
+    answered: Option<&'a Listener<Svc>>,
+}
+
+impl AnswerPort for Port<'_> {
+    fn poll(&mut self, now_ns: u64) -> Option<ForceCommand> {
+        self.forces.poll(now_ns)
+    }
+
+    /// ppoll on the listener's socket (an hrtimer: the socket's own receive timeout counts in
+    /// jiffies and would overshoot a sub-millisecond budget), then drain it without blocking.
+    fn sleep(&mut self, timeout_ns: u64) {
+        let Some(l) = self.answered else { return std::hint::spin_loop() };
+        // SAFETY: the descriptor stays open as long as the listener, which outlives this call.
+        let fd = unsafe { l.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+        let ts = libc::timespec { tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t, tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        if n > 0 {
+            let _ = l.try_wait(|_| {});
+        }
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        shm_types::now_ns()
+    }
 }
 
 impl Tick {
@@ -31,21 +73,35 @@ impl Tick {
         } else {
             self.send_errors += 1;
         }
-        let cmd = self.forces.poll(t0);
-        let f = self.pipe.force(t0, cmd.as_ref());
+        // A stale force means teleopd is missing: no answer will come, so no wait.
+        let stale = self.pipe.renderer.is_stale(t0);
+        let sent = if self.answer_wait_ns > 0 && !stale { shm_types::now_ns() } else { t0 };
+        let mut port = Port { forces: &mut self.forces, answered: self.answered.as_ref() };
+        let a = answer::await_answer(&mut port, s.seq, sent, self.answer_wait_ns, self.answer_mode, stale);
+        if let Some(c) = &a.cmd {
+            self.answered_seq = c.stylus_seq;
+        }
+        let f = self.pipe.force(t0, a.cmd.as_ref());
         let t1 = shm_types::now_ns();
         let rejected = self.forces.counts().rejected;
+        let live = !self.pipe.renderer.is_stale(t0);
         self.tele.push(TickRecord {
             t_ns: t0,
             stylus_seq: s.seq,
             force: f,
             period_ns: t0.saturating_sub(self.last_tick),
-            compute_ns: t1 - t0,
+            // the tick's own work: the wait is reported apart
+            compute_ns: (t1 - t0).saturating_sub(a.wait_ns),
             // started later than one whole period past its deadline
             overrun: t0.saturating_sub(deadline) > self.period_ns,
-            force_received: cmd.is_some(),
+            force_received: a.cmd.is_some(),
             force_rejected: rejected - self.rejected_before,
-            force_stale: self.pipe.renderer.is_stale(t0),
+            force_stale: !live,
+            same_tick: a.same_tick,
+            waited: a.waited,
+            wait_ns: a.wait_ns,
+            // ticks between this sample and the one the rendered force answers
+            lag_ticks: if live { s.seq.saturating_sub(self.answered_seq) } else { u64::MAX },
         });
         self.rejected_before = rejected;
         self.last_tick = t0;
@@ -58,4 +114,3 @@ impl Tick {
         let _ = send(&self.stylus_pub, s);
     }
 }
-

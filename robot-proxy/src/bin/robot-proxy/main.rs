@@ -104,7 +104,7 @@ struct FileView {
 
 fn load(path: Option<&Path>, prefix: Option<&str>) -> Result<(IpcConfig, RobotConfig), ConfigError> {
     let text = process::read_config_text(path)?;
-    let mut v: FileView = toml::from_str(&text).map_err(|e| process::toml_error(&e))?;
+    let mut v: FileView = toml::from_str(&text).map_err(|e| process::toml_error(&text, &e))?;
     if let Some(p) = prefix {
         v.ipc.prefix = p.to_owned();
     }

@@ -698,6 +698,15 @@ fn print_summary(s: &Value) {
             h["ticks"], h["period_us"]["p50"], h["period_us"]["p99"], h["period_us"]["max"], h["overruns"]
         );
     }
+    if let Some(f) = s["same_tick_fraction"].as_f64() {
+        let w = &s["answer_wait_us"];
+        eprintln!(
+            "  same tick       {:.2} % of live ticks rendered their own answer; wait p50 {:.0} us p99 {:.0} us",
+            100.0 * f,
+            w["p50"].as_f64().unwrap_or(f64::NAN),
+            w["p99"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
 }
 
 #[cfg(test)]
