@@ -248,7 +248,7 @@ fn parts(c: &mut Criterion) {
     let q_m = kinematics::q_m(omni, &JOINTS);
     let p_m = kinematics::p_m(omni, &JOINTS);
     // the force's own cost: the stylus Jacobians are computed once here (they have their own line)
-    let jac = teleop_core::guidance::jacobians(&mapping, &m.switching, true, 0.42, p_m, q_m, &x);
+    let jac = teleop_core::guidance::jacobians(&mapping, &m.switching, teleop_core::xi::XiLaw::Distance(0.42), p_m, q_m, &x);
     let q_s = mapping.q_s(&x, q_m);
     let carry = mapping.carrying_pose();
     let reach_target = robot_proxy::kinematics::fk(youbot, &[0.0, 0.5, 1.0, 0.8, 0.0]);
@@ -317,7 +317,7 @@ fn parts(c: &mut Criterion) {
         })
     });
     g.bench_function("stylus_jacobians", |b| {
-        b.iter(|| teleop_core::guidance::jacobians(&mapping, &m.switching, true, black_box(0.42), black_box(p_m), black_box(q_m), black_box(&x)))
+        b.iter(|| teleop_core::guidance::jacobians(&mapping, &m.switching, teleop_core::xi::XiLaw::Distance(black_box(0.42)), black_box(p_m), black_box(q_m), black_box(&x)))
     });
     g.bench_function("mapping", |b| b.iter(|| (mapping.eta(black_box(&x), black_box(p_m)), mapping.q_s(black_box(&x), black_box(q_m)))));
     g.bench_function("force", |b| {

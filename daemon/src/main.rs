@@ -70,6 +70,9 @@ enum Cmd {
         what: EvalKind,
         #[arg(long)]
         config: Option<PathBuf>,
+        /// evaluate for this case's switching (S3 takes `margin`), overriding `[mapping.case]`
+        #[arg(long)]
+        case: Option<String>,
     },
     /// Start the three processes on the built-in simulator and show what flows (`teleopd demo --help`).
     Demo(LabArgs),
@@ -114,7 +117,7 @@ fn main() {
         Cmd::Plot(a) => lab("plot", a.args),
         Cmd::CheckConfig(a) => lab("check-config", a.args),
         Cmd::View(a) => lab("view", a.args),
-        Cmd::Eval { what: EvalKind::Tlx, config } => {
+        Cmd::Eval { what: EvalKind::Tlx, config, .. } => {
             let mut args = vec!["tlx".to_string()];
             if let Some(c) = config {
                 args.extend(["--config".to_string(), c.display().to_string()]);
@@ -148,11 +151,20 @@ fn main() {
                 Err(c) => c,
             }
         }
-        Cmd::Eval { what, config } => {
+        Cmd::Eval { what, config, case } => {
             process::init_logging("teleopd");
-            match load(config.as_deref(), None) {
-                Ok(cfg) => eval(what, &cfg),
-                Err(c) => c,
+            match (load(config.as_deref(), None), case.map(|c| c.parse::<teleop_core::cases::Case>()).transpose()) {
+                (_, Err(e)) => {
+                    eprintln!("teleopd eval: {e}");
+                    exit::CONFIG
+                }
+                (Ok(mut cfg), Ok(c)) => {
+                    if let Some(c) = c {
+                        cfg.mapping.case = c.config();
+                    }
+                    eval(what, &cfg)
+                }
+                (Err(c), _) => c,
             }
         }
     };

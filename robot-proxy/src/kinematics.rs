@@ -358,6 +358,59 @@ pub fn ik(p: &YouBotParams, q: [f64; 3]) -> IkSolution {
     IkSolution { joints, condition, clamped }
 }
 
+/// The target's signed distance from the arm's reachable set, m (case S3's reach margin): > 0
+/// outside it (how far the base must still bring the arm), ≤ 0 inside (how far inside its
+/// nearest edge). `target` is in the arm frame ([`ee_in_arm_frame`]'s). The set is the IK's:
+/// the rh-plane region of [`ik`] (reach l between l_min and l_max about O1, joint 2 within its
+/// limits) swept through joint 1's range. Outside: the exact distance in the rh-plane to the
+/// nearest reachable point, combined with the arc to joint 1's nearer limit; inside: the nearest
+/// edge, the side edges (joint 2 at a limit) measured along the arc about O1. NaN for a
+/// non-finite target.
+pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
+    if !target.iter().all(|v| v.is_finite()) {
+        return f64::NAN;
+    }
+    let g = Geom::new(p);
+    let r = target[0].hypot(target[1]);
+    // joint 1 turns about −z: θ1 = atan2(−y, x)
+    let theta = (-target[1]).atan2(target[0]);
+    let (t_lo, t_hi) = g.lim[0];
+    let (t_fit, t_ok) = fit_angle(theta, t_lo, t_hi);
+    let theta_edge = if t_ok { (t_fit - t_lo).min(t_hi - t_fit) } else { -angle_gap(theta, t_fit) };
+    // arc length to joint 1's nearer limit: + inside, − outside
+    let theta_m = r * theta_edge.clamp(-std::f64::consts::PI, std::f64::consts::FRAC_PI_2).sin();
+
+    let rh = [r, target[2]];
+    let (x, z) = (rh[0] - g.o1[0], rh[1] - g.o1[1]);
+    let l = x.hypot(z);
+    let phi = if l > 0.0 { x.atan2(z) } else { 0.0 };
+    let inside_rh = l >= g.l_min && l <= g.l_max && {
+        let (lo, hi) = g.phi_range(l);
+        fit_angle(phi, lo, hi).1
+    };
+    let rh_m = if inside_rh {
+        let (lo, hi) = g.phi_range(l);
+        let f = fit_angle(phi, lo, hi).0;
+        let side = l * (f - lo).min(hi - f).min(std::f64::consts::FRAC_PI_2).sin();
+        -(g.l_max - l).min(l - g.l_min).min(side)
+    } else {
+        let (ls, ps) = nearest_reachable(&g, rh, phi);
+        dist(g.point(ls, ps), rh)
+    };
+    if inside_rh && t_ok {
+        // the nearer of the two edges
+        rh_m.max(-theta_m)
+    } else {
+        rh_m.max(0.0).hypot((-theta_m).max(0.0))
+    }
+}
+
+/// |a − b| as an angle, in [0, π].
+fn angle_gap(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(TAU);
+    d.min(TAU - d)
+}
+
 /// Nearest point of the reachable set {l ∈ [l_min, l_max], φ ∈ phi_range(l)} to `target`
 /// (outside it), as (l, φ). The set is bounded by two arcs (l_min, l_max) and two side curves
 /// (θ2 at either limit); the nearest point lies on one of them.

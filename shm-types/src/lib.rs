@@ -137,8 +137,10 @@ pub enum Mode {
     Navigation = 1,
     /// manual switching: stylus drives the arm
     Manipulation = 2,
-    /// automatic switching: ξ blends base and arm
+    /// automatic switching: ξ blends base and arm (Eqs. 8–9; case S3 without a known target)
     Blended = 3,
+    /// reach-aware switching (case S3): ξ blends by the target's reach margin
+    ReachAware = 4,
 }
 
 /// Robot driver status bits.

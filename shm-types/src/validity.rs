@@ -124,7 +124,7 @@ impl RobotCommand {
         if self.status > MapperStatus::Stopping as u32 {
             return Err(Invalid::UnknownStatus(self.status));
         }
-        if self.mode > Mode::Blended as u32 {
+        if self.mode > Mode::ReachAware as u32 {
             return Err(Invalid::UnknownStatus(self.mode));
         }
         check_range("eta.v", self.eta[0], -Self::MAX_V, Self::MAX_V)?;
@@ -165,7 +165,7 @@ impl SimTruth {
         if self.flags & !truth_flags::ALL != 0 {
             return Err(Invalid::UnknownStatus(self.flags));
         }
-        if self.command_mode > Mode::Blended as u32 {
+        if self.command_mode > Mode::ReachAware as u32 {
             return Err(Invalid::UnknownStatus(self.command_mode));
         }
         if self.stage > self.steps {

@@ -16,6 +16,16 @@ pub enum Switching {
     Automatic,
     /// ξ jumps between 0 and 1 on the first button
     Manual,
+    /// ξ from the target's reach margin (case S3, beyond the paper; [`crate::xi::reach_aware_xi`])
+    #[serde(rename = "reach_aware")]
+    ReachAware,
+}
+
+impl Switching {
+    /// ξ moves by itself (no mode button): Eqs. 8–9 or the reach-aware law.
+    pub fn automatic(self) -> bool {
+        self != Switching::Manual
+    }
 }
 
 pub use crate::mapping::MappingKind;
@@ -46,10 +56,12 @@ pub enum Case {
     C3,
     C4,
     C5,
+    /// beyond the paper: reach-aware switching, asymmetric mapping, force feedback
+    S3,
 }
 
 impl Case {
-    pub const ALL: [Case; 7] = [Case::S1, Case::S2, Case::C1, Case::C2, Case::C3, Case::C4, Case::C5];
+    pub const ALL: [Case; 8] = [Case::S1, Case::S2, Case::C1, Case::C2, Case::C3, Case::C4, Case::C5, Case::S3];
 
     pub fn config(self) -> CaseConfig {
         use MappingKind::*;
@@ -60,6 +72,7 @@ impl Case {
             Case::C3 => (Manual, Asymmetric, true),
             Case::C4 => (Automatic, Constant, true),
             Case::S2 | Case::C5 => (Automatic, Asymmetric, true),
+            Case::S3 => (ReachAware, Asymmetric, true),
         };
         CaseConfig { switching, mapping, force_feedback }
     }
@@ -73,6 +86,7 @@ impl Case {
             Case::C3 => "C3",
             Case::C4 => "C4",
             Case::C5 => "C5",
+            Case::S3 => "S3",
         }
     }
 
@@ -107,10 +121,10 @@ impl Case {
         }
     }
 
-    /// The case a configuration is (its C name), if it is one: three of the eight combinations
-    /// of `[mapping.case]` are none of the paper's.
+    /// The case a configuration is (its C name, or S3), if it is one: three of the eight
+    /// combinations of the paper's switches are none of its cases.
     pub fn of(cfg: &CaseConfig) -> Option<Case> {
-        [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5].into_iter().find(|c| c.config() == *cfg)
+        [Case::C1, Case::C2, Case::C3, Case::C4, Case::C5, Case::S3].into_iter().find(|c| c.config() == *cfg)
     }
 }
 
@@ -120,7 +134,7 @@ impl FromStr for Case {
         Case::ALL
             .into_iter()
             .find(|c| c.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| format!("unknown case `{s}`: expected one of S1, S2, C1, C2, C3, C4, C5"))
+            .ok_or_else(|| format!("unknown case `{s}`: expected one of S1, S2, S3, C1, C2, C3, C4, C5"))
     }
 }
 
@@ -173,6 +187,8 @@ mod tests {
             assert_eq!(c.c_name().system(), c.system());
         }
         assert_eq!(Case::C5.system(), Case::S2);
+        assert_eq!((Case::S3.label(), Case::S3.alias()), ("S3".to_string(), None));
+        assert_eq!("s3".parse::<Case>(), Ok(Case::S3));
     }
 
     #[test]

@@ -27,6 +27,8 @@ pub struct MappingConfig {
     pub case: CaseConfig,
     /// `[mapping.supervision]`: input deadlines
     pub supervision: SupervisionConfig,
+    /// `[mapping.reach_aware]`: case S3's switching law
+    pub reach_aware: crate::xi::ReachAwareConfig,
     /// `[mapping.realtime]`: how teleopd's loop thread is scheduled
     pub realtime: RealtimeConfig,
 }
@@ -95,6 +97,7 @@ impl MappingConfig {
         self.feedback.validate(&format!("{key_prefix}.feedback"))?;
         self.constant_scale.validate(&format!("{key_prefix}.constant_scale"))?;
         self.supervision.validate(&format!("{key_prefix}.supervision"))?;
+        self.reach_aware.validate(&format!("{key_prefix}.reach_aware"), &self.switching)?;
         self.realtime.validate(&format!("{key_prefix}.realtime"))
     }
 

@@ -4,7 +4,7 @@
 //!
 //! | evaluator | input | output |
 //! |---|---|---|
-//! | [`eval_xi`] | `{"d": m, "x": x̃, "y": ỹ}` (x̃, ỹ already normalised) | `{"xi_v", "xi_omega", "xi_theta", "xi_r", "xi_h"}` |
+//! | [`eval_xi`] | `{"d": m, "x": x̃, "y": ỹ}` (x̃, ỹ already normalised); case S3 also `"margin": m` (the target's reach margin; absent or null: no target known) | `{"xi_v", "xi_omega", "xi_theta", "xi_r", "xi_h"}` |
 //! | [`eval_map`] | `{"d": m, "p_m": [x, y, z] m, "q_m": [θ1 rad, r m, h m]}` | `{"eta": [v, ω], "q_s": [θ1, r, h], "xi": {…}}` |
 //! | [`eval_force`] | `{"d", "p_m", "q_m", "d_bo": [x, y], "d_st": [x, y, z], "f_tou": [x, y, z]}` | `{"f_b": [..3], "f_s": [..3], "f_e": [..3]}` |
 //!
@@ -21,7 +21,8 @@ use crate::config::{MappingConfig, TeleopdConfig};
 use crate::feedback::feedback;
 use crate::guidance::{jacobians, R_MIN};
 use crate::mapping::Mapping;
-use crate::xi::{normalise, xi};
+use crate::cases::Switching;
+use crate::xi::{normalise, reach_aware_xi, xi};
 
 fn xi_json(x: &Xi) -> Value {
     json!({
@@ -33,11 +34,20 @@ fn xi_json(x: &Xi) -> Value {
     })
 }
 
-/// `{"d", "x", "y"}` → ξ (Eqs. 8–9).
+/// `{"d", "x", "y"}` → ξ (Eqs. 8–9); with `mapping.case.switching = "reach_aware"` (case S3)
+/// also `"margin"`, and ξ by [`crate::xi::reach_aware_xi`].
 pub fn eval_xi(cfg: &MappingConfig, input: &Value) -> Result<Value, String> {
     let o = object(input)?;
     let (d, x, y) = (number(o, "d")?, number(o, "x")?, number(o, "y")?);
-    Ok(xi_json(&xi(&cfg.switching, d, x, y)))
+    let margin = match o.get("margin") {
+        None | Some(Value::Null) => None,
+        Some(_) => Some(number(o, "margin")?),
+    };
+    match (cfg.case.switching, margin) {
+        (Switching::ReachAware, m) => Ok(xi_json(&reach_aware_xi(&cfg.switching, &cfg.reach_aware, d, x, y, m))),
+        (_, Some(_)) => Err("`margin` is case S3's input: evaluate with --case S3 (or mapping.case.switching = \"reach_aware\")".into()),
+        (_, None) => Ok(xi_json(&xi(&cfg.switching, d, x, y))),
+    }
 }
 
 /// `{"d", "p_m", "q_m"}` → η, Q_s and ξ through `mapping` (either of the two), ξ by `cfg`.
@@ -67,7 +77,7 @@ pub fn eval_force(cfg: &MappingConfig, mapping: &Mapping, input: &Value) -> Resu
     let f_tou: [f64; 3] = numbers(o, "f_tou")?;
     let (x, y) = normalise(&cfg.switching, p_m[0], p_m[1]);
     let k = xi(&cfg.switching, d, x, y);
-    let j = jacobians(mapping, &cfg.switching, true, d, p_m, q_m, &k);
+    let j = jacobians(mapping, &cfg.switching, crate::xi::XiLaw::Distance(d), p_m, q_m, &k);
     let t = feedback(&cfg.feedback, &k, d_bo, d_st, f_tou, j.as_ref());
     if j.is_none() {
         return Err(format!("the stylus pose gives no direction to map the forces through (singular: r_m = {} m, at least {R_MIN} m needed)", q_m[1]));
@@ -127,6 +137,24 @@ mod tests {
             Value::Object(o) => o.values().all(all_finite),
             _ => false,
         }
+    }
+
+    #[test]
+    fn xi_evaluator_takes_the_margin_in_case_s3_only() {
+        let s3 = MappingConfig { case: crate::cases::Case::S3.config(), ..cfg() };
+        let c = cfg();
+        for (m, want) in [(json!(0.2), Some(0.2)), (json!(-0.03), Some(-0.03)), (Value::Null, None)] {
+            let out = eval_xi(&s3, &json!({"d": 0.2, "x": 0.5, "y": 0.1, "margin": m})).unwrap();
+            let k = reach_aware_xi(&c.switching, &c.reach_aware, 0.2, 0.5, 0.1, want);
+            assert_eq!(f(&out["xi_v"]), k.xi_v);
+            assert_eq!(f(&out["xi_h"]), k.xi_h);
+        }
+        // out of reach: the base keeps driving where Eq. 8 would already have slowed it
+        let far = eval_xi(&s3, &json!({"d": 0.3, "x": 1.0, "y": 0.0, "margin": 0.1})).unwrap();
+        let paper = eval_xi(&c, &json!({"d": 0.3, "x": 1.0, "y": 0.0})).unwrap();
+        assert!(f(&far["xi_v"]) > 0.99 && f(&paper["xi_v"]) < 0.5, "{far} {paper}");
+        assert!(eval_xi(&c, &json!({"d": 0.2, "x": 0.0, "y": 0.0, "margin": 0.1})).unwrap_err().contains("S3"));
+        assert!(eval_xi(&s3, &json!({"d": 0.2, "x": 0.0, "y": 0.0, "margin": "near"})).unwrap_err().contains("margin"));
     }
 
     #[test]

@@ -41,7 +41,7 @@ use nalgebra::{Matrix2x3, Matrix3, Vector3};
 use shm_types::Xi;
 
 use crate::mapping::Mapping;
-use crate::xi::{xi_gradient, SwitchingConfig};
+use crate::xi::{SwitchingConfig, XiLaw};
 
 /// Below this distance from the waist axis the stylus's cylindrical coordinates are singular,
 /// m (the Omni's wrist never comes within 0.16 m of it).
@@ -70,14 +70,13 @@ pub fn arm_point(q_s: [f64; 3]) -> [f64; 3] {
     [q_s[1] * c, -q_s[1] * s, q_s[2]]
 }
 
-/// [`StylusJacobians`] at the stylus pose (`p_m`, `q_m`) and distance `d`, for ξ = `xi` as the
-/// mapper computed it; `automatic`: ξ comes from Eqs. (8)–(9) (so it moves with the stylus),
-/// else from a button (it does not). None for a singular or non-finite pose.
+/// [`StylusJacobians`] at the stylus pose (`p_m`, `q_m`), for ξ = `xi` as the mapper computed it
+/// under `law` (Eqs. 8–9 and S3's move with the stylus, a button's ξ does not). None for a
+/// singular or non-finite pose.
 pub fn jacobians(
     mapping: &Mapping,
     sw: &SwitchingConfig,
-    automatic: bool,
-    d: f64,
+    law: XiLaw,
     p_m: [f64; 3],
     q_m: [f64; 3],
     xi: &Xi,
@@ -90,12 +89,10 @@ pub fn jacobians(
     let (s, c) = theta_m.sin_cos();
     let dq_dp = Matrix3::new(s / r_m, c / r_m, 0.0, -c, s, 0.0, 0.0, 0.0, 1.0);
     // ∂ξ/∂P_m through Eq. (7)'s normalisation (rows: ξ_v, ξ_ω; columns x, y, z).
-    let dxi_b = if automatic {
+    let dxi_b = {
         let (x, y) = crate::xi::normalise(sw, p_m[0], p_m[1]);
-        let g = xi_gradient(sw, d, x, y);
+        let g = law.gradient(sw, x, y);
         Matrix2x3::new(g.xi_v_x / sw.x_max, 0.0, 0.0, g.xi_omega_x / sw.x_max, g.xi_omega_y / sw.y_max, 0.0)
-    } else {
-        Matrix2x3::zeros()
     };
     // ξ_θ = 1 − ξ_ω, ξ_r = 1 − ξ_v, ξ_h depends on d alone
     let dxi_s = Matrix3::from_rows(&[-dxi_b.row(1), -dxi_b.row(0), nalgebra::RowVector3::zeros()]);

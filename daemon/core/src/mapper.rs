@@ -7,8 +7,8 @@ use crate::config::{MappingConfig, TeleopdConfig};
 use crate::feedback::{self, ForceTerms};
 use crate::guidance;
 use crate::mapping::Mapping;
-use crate::xi;
-use shm_types::{buttons, DeviceStatus, ForceCommand, MapperStatus, Mode, RobotCommand, RobotFeedback, StylusState, Xi};
+use crate::xi::{self, XiLaw};
+use shm_types::{buttons, driver_status, DeviceStatus, ForceCommand, MapperStatus, Mode, RobotCommand, RobotFeedback, StylusState, Xi};
 use shm_types::ipc::Sample;
 
 /// Everything one step produced, for the ports and for the recorder.
@@ -191,19 +191,28 @@ impl Mapper {
         // Without any feedback yet, d is "far": nothing near, drive mode.
         let d = fb.map(|f| f.d).unwrap_or(RobotFeedback::MAX_DISTANCE);
         let (xn, yn) = xi::normalise(&self.cfg.switching, s.p_m[0], s.p_m[1]);
-        let (xi_now, mode) = match self.case.switching {
-            Switching::Automatic => (xi::xi(&self.cfg.switching, d, xn, yn), Mode::Blended),
+        // S3 needs the target's reach margin; without one (no target known) it is S2, and its
+        // mode says so (Blended, not ReachAware).
+        let margin = fb.filter(|f| f.has(driver_status::REACH_KNOWN)).map(|f| f.reach_margin);
+        let sw = &self.cfg.switching;
+        let (xi_now, mode, law) = match self.case.switching {
+            Switching::Automatic => (xi::xi(sw, d, xn, yn), Mode::Blended, XiLaw::Distance(d)),
+            Switching::ReachAware => {
+                let ra = &self.cfg.reach_aware;
+                let mode = if margin.is_some() { Mode::ReachAware } else { Mode::Blended };
+                (xi::reach_aware_xi(sw, ra, d, xn, yn, margin), mode, XiLaw::Reach { d, margin, cfg: ra })
+            }
             Switching::Manual => (
                 xi::manual_xi(self.navigation),
                 if self.navigation { Mode::Navigation } else { Mode::Manipulation },
+                XiLaw::Button,
             ),
         };
         let mut eta = self.mapping.eta(&xi_now, s.p_m);
         let target_q_s = self.mapping.q_s(&xi_now, s.q_m);
         let mut terms = match (self.case.force_feedback, robot_fresh, fb) {
             (true, true, Some(f)) => {
-                let automatic = self.case.switching == Switching::Automatic;
-                let j = guidance::jacobians(&self.mapping, &self.cfg.switching, automatic, d, s.p_m, s.q_m, &xi_now);
+                let j = guidance::jacobians(&self.mapping, sw, law, s.p_m, s.q_m, &xi_now);
                 let t = feedback::feedback(&self.cfg.feedback, &xi_now, f.d_bo, f.d_st, f.f_tou, j.as_ref());
                 self.force_rejected += t.rejected as u64;
                 t

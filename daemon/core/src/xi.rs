@@ -219,6 +219,138 @@ pub fn xi_gradient(s: &SwitchingConfig, d: f64, x: f64, y: f64) -> XiGradient {
     }
 }
 
+/// `[mapping.reach_aware]`: case S3's switching law ([`reach_aware_xi`]), beyond the paper.
+/// Eq. 8 hands the base over by the distance d alone, and near a table d falls below d2 while
+/// the arm cannot yet reach (the creep of docs/TASK.md). This law hands over by the target's
+/// reach margin m (robot-proxy's, from the youBot's kinematics and joint limits: > 0 outside the
+/// arm's reachable set, ≤ 0 inside), and keeps a d-based stop for obstacles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReachAwareConfig {
+    /// the hand-over band, m: ξ_v = 1 while the target is out of reach (m ≥ 0) and falls
+    /// smoothly to 0 once it is this far inside the reachable set (m = −band). (choice) 5 cm: a
+    /// few centimetres of margin leave the arm room to move round the target.
+    pub band: f64,
+    /// the obstacle stop, m: Eq. 8's window with these as its (d1, d2) slows the base pushing
+    /// towards anything nearer than about `stop_d2` and stops it there; backing away is never
+    /// stopped. (choice) stop_d2 = the paper's safe distance d1 = 0.15 m; stop_d1 = 0.05 m sets
+    /// the sharpness (the window's width ~ stop_d1).
+    pub stop_d1: f64,
+    pub stop_d2: f64,
+}
+
+impl Default for ReachAwareConfig {
+    fn default() -> Self {
+        Self { band: 0.05, stop_d1: 0.05, stop_d2: 0.15 }
+    }
+}
+
+impl ReachAwareConfig {
+    /// Eq. 8's parameters of the obstacle stop (x_max, y_max, k, n from `sw`).
+    pub fn stop(&self, sw: &SwitchingConfig) -> SwitchingConfig {
+        SwitchingConfig { d1: self.stop_d1, d2: self.stop_d2, ..sw.clone() }
+    }
+
+    pub fn validate(&self, p: &str, sw: &SwitchingConfig) -> Result<(), ConfigError> {
+        positive(format!("{p}.band"), self.band)?;
+        if self.band > 1.0 {
+            return Err(ConfigError::new(format!("{p}.band"), format!("must be at most 1 m (got {})", self.band)));
+        }
+        // the stop is Eq. 8 with other distances: the same rules (d1 < d2, α > 0)
+        self.stop(sw).validate(p).map_err(|e| {
+            let key = e.key.replace(&format!("{p}.d1"), &format!("{p}.stop_d1")).replace(&format!("{p}.d2"), &format!("{p}.stop_d2"));
+            ConfigError::new(key, e.reason)
+        })
+    }
+}
+
+/// The C¹ step 3t² − 2t³ on t clamped to [0, 1]: 0 and 1 at its ends with zero slope there.
+fn smoothstep(t: f64) -> f64 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+fn smoothstep_slope(t: f64) -> f64 {
+    if (0.0..=1.0).contains(&t) {
+        6.0 * t * (1.0 - t)
+    } else {
+        0.0
+    }
+}
+
+/// w(m): how far the hand-over has gone at reach margin m, 0 (out of reach) .. 1 (band inside).
+/// A NaN margin counts as out of reach: the base keeps driving, as it would without the law.
+pub fn handover(ra: &ReachAwareConfig, margin: f64) -> f64 {
+    if margin.is_nan() {
+        0.0
+    } else {
+        smoothstep(-margin / ra.band)
+    }
+}
+
+/// Case S3's ξ (SPEC §3.3): at distance `d` (m), normalised stylus (`x`, `y`) and the target's
+/// reach margin `margin` (m; None: no target known, and then the paper's Eq. 8 as in S2).
+///
+/// ξ_v = (1 − w(m))·ξ_v,stop(d, x̃), w(m) = s(−m/band), s(t) = 3t² − 2t³ on [0, 1];
+/// ξ_v,stop: Eq. 8's ξ_v with (d1, d2) = (stop_d1, stop_d2);
+/// ξ_ω = 1 − (1 − ξ_v)(1 − ỹ^(2n)), ξ_r = 1 − ξ_v, ξ_θ = 1 − ξ_ω, ξ_h: Eq. 8's (d, d1, d2, k).
+/// Continuous with a continuous first derivative in d, x̃, ỹ and m; every ξ in [0, 1].
+pub fn reach_aware_xi(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, y: f64, margin: Option<f64>) -> Xi {
+    let paper = xi(sw, d, x, y);
+    let Some(m) = margin else { return paper };
+    let xi_v = ((1.0 - handover(ra, m)) * xi(&ra.stop(sw), d, x, y).xi_v).clamp(0.0, 1.0);
+    let y = unit(y);
+    let y2n = (y * y).powi(sw.n as i32);
+    let xi_omega = (1.0 - (1.0 - xi_v) * (1.0 - y2n)).clamp(0.0, 1.0);
+    Xi { xi_v, xi_omega, xi_theta: 1.0 - xi_omega, xi_r: 1.0 - xi_v, xi_h: paper.xi_h }
+}
+
+/// [`reach_aware_xi`]'s dependence on the stylus, as [`xi_gradient`] gives Eq. 8's (the margin
+/// depends on where the base stands, not on the stylus).
+pub fn reach_aware_gradient(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, y: f64, margin: Option<f64>) -> XiGradient {
+    let Some(m) = margin else { return xi_gradient(sw, d, x, y) };
+    let keep = 1.0 - handover(ra, m);
+    let stop = xi_gradient(&ra.stop(sw), d, x, y);
+    let xi_v = reach_aware_xi(sw, ra, d, x, y, margin).xi_v;
+    let free = |v: f64| v.is_finite() && v.abs() < 1.0;
+    let yc = unit(y);
+    let y2n = (yc * yc).powi(sw.n as i32);
+    let xi_v_x = keep * stop.xi_v_x;
+    let xi_omega_y = if free(y) { (1.0 - xi_v) * 2.0 * sw.n as f64 * yc.powi(2 * sw.n as i32 - 1) } else { 0.0 };
+    XiGradient { xi_v_x, xi_omega_x: (1.0 - y2n) * xi_v_x, xi_omega_y }
+}
+
+/// ∂ξ_v/∂m of [`reach_aware_xi`] (for tests and the evaluator): −(ξ_v,stop)·w'(m).
+pub fn reach_aware_dxi_v_dm(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, m: f64) -> f64 {
+    if m.is_nan() {
+        return 0.0;
+    }
+    let t = -m / ra.band;
+    xi(&ra.stop(sw), d, x, 0.0).xi_v * smoothstep_slope(t) / ra.band
+}
+
+/// Where ξ comes from in a case, with what it depends on besides the stylus.
+#[derive(Debug, Clone, Copy)]
+pub enum XiLaw<'a> {
+    /// manual switching: ξ from the button, independent of the stylus
+    Button,
+    /// Eqs. 8–9 at distance d
+    Distance(f64),
+    /// S3 at distance d and reach margin (None: no target known, Eq. 8)
+    Reach { d: f64, margin: Option<f64>, cfg: &'a ReachAwareConfig },
+}
+
+impl XiLaw<'_> {
+    /// ∂ξ/∂(x̃, ỹ) under this law at the normalised stylus (x, y).
+    pub fn gradient(&self, sw: &SwitchingConfig, x: f64, y: f64) -> XiGradient {
+        match *self {
+            XiLaw::Button => XiGradient::default(),
+            XiLaw::Distance(d) => xi_gradient(sw, d, x, y),
+            XiLaw::Reach { d, margin, cfg } => reach_aware_gradient(sw, cfg, d, x, y, margin),
+        }
+    }
+}
+
 /// ξ of manual switching (S1, C1, C3): the stylus button selects navigation (ξ_b = 1, ξ_s = 0)
 /// or manipulation (ξ_b = 0, ξ_s = 1). Consistent with ξ_r = 1 − ξ_v and ξ_θ = 1 − ξ_ω, so it
 /// drives the same mapping and feedback functions as the automatic ξ.

@@ -6,7 +6,7 @@ use teleop_core::cases::{Case, SupervisionConfig};
 use teleop_core::config::TeleopdConfig;
 use teleop_core::guidance;
 use teleop_core::mapper::{Mapper, Outputs};
-use teleop_core::xi;
+use teleop_core::xi::{self, XiLaw};
 use proptest::prelude::*;
 use shm_types::{buttons, DeviceStatus, MapperStatus, Mode, RobotFeedback, StylusState};
 
@@ -289,7 +289,7 @@ fn force_feedback_is_on_or_off_with_the_case() {
     let mapping = stack.case_mapping().unwrap();
     let sw = &stack.mapping.switching;
     let on_stylus = |xi: &shm_types::Xi, automatic: bool| {
-        guidance::jacobians(&mapping, sw, automatic, w.d, HAND.p_m, HAND.q_m, xi).expect("a regular pose")
+        guidance::jacobians(&mapping, sw, if automatic { XiLaw::Distance(w.d) } else { XiLaw::Button }, HAND.p_m, HAND.q_m, xi).expect("a regular pose")
     };
     let mut sim = Sim::case(Case::C3);
     let nav = sim.settle(HAND, w);
@@ -308,7 +308,7 @@ fn force_feedback_is_on_or_off_with_the_case() {
         let mut sim = Sim::case(case);
         let out = sim.settle(HAND, w);
         let x = out.command.xi;
-        let j = guidance::jacobians(&mapping, &stack.mapping.switching, true, w.d, HAND.p_m, HAND.q_m, &x).unwrap();
+        let j = guidance::jacobians(&mapping, &stack.mapping.switching, XiLaw::Distance(w.d), HAND.p_m, HAND.q_m, &x).unwrap();
         let (fb, fs) = guidance::stylus_forces(&j, &x, [f_rep, 0.0], [f_att, 0.0, -0.5]);
         let want = std::array::from_fn(|i| x.xi_v * fb[i] + x.xi_h * fs[i]);
         close3(out.force.f_e, want, 1e-9, &format!("{case:?} F_e"));

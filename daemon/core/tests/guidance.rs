@@ -319,7 +319,7 @@ proptest! {
             [e[0] / k[0], e[1] / k[1]]
         };
         let pose = Pose::at(theta, r, h);
-        let j = teleop_core::guidance::jacobians(&mapping, sw, automatic, d, pose.p_m, pose.q_m, &xi_at(&pose)).unwrap();
+        let j = teleop_core::guidance::jacobians(&mapping, sw, if automatic { teleop_core::xi::XiLaw::Distance(d) } else { teleop_core::xi::XiLaw::Button }, pose.p_m, pose.q_m, &xi_at(&pose)).unwrap();
         let hstep = 1e-7;
         for c in 0..3 {
             let mut e = [0.0; 3];

@@ -62,10 +62,14 @@ impl StackConfig {
     pub fn operator(&self) -> OperatorParams {
         let mut op = self.haptic.operator.clone();
         op.arm_mount = self.robot.sim.arm_mount;
-        // where Eq. 8 has all but stopped the base: d a few cm below d1, less the laser's
-        // setback from the front of the footprint
+        // where Eq. 8 has all but stopped the base: d a few cm below d1 (S3: below its obstacle
+        // stop's stop_d1), less the laser's setback from the front of the footprint
         let setback = self.robot.sim.footprint[0] / 2.0 - self.robot.sim.laser_mount[0];
-        op.auto_gap = (self.mapping.switching.d1 - 0.05 + setback).max(haptic_driver::operator::plan::PARK_GAP);
+        let d1 = match self.mapping.case.switching {
+            teleop_core::cases::Switching::ReachAware => self.mapping.reach_aware.stop_d1,
+            _ => self.mapping.switching.d1,
+        };
+        op.auto_gap = (d1 - 0.05 + setback).max(haptic_driver::operator::plan::PARK_GAP);
         if let Ok(m) = self.teleopd().case_mapping() {
             op.belief_k_b = m.k_b().map(f64::abs);
             op.belief_k_s = m.k_s().map(f64::abs);

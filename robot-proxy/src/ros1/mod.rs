@@ -55,7 +55,7 @@ use session::{ros_main, Ctx};
 
 use crate::driver::{BaseTwist, DriverCommand, RobotDriver};
 use crate::guard::GuardConfig;
-use crate::kinematics::{ee_in_arm_frame, from_driver, to_driver, YouBotParams};
+use crate::kinematics::{ee_in_arm_frame, from_driver, reach_margin, to_driver, YouBotParams};
 use shm_types::geom::point_box_distance;
 use msgs::{brics_actuator, geometry_msgs, nav_msgs, sensor_msgs, teleop_msgs};
 use roslibrust::codegen::integral_types::Time as RosTime;

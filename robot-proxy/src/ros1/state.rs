@@ -75,6 +75,8 @@ fn clamp_norm<const N: usize>(v: [f64; N], max: f64) -> [f64; N] {
 ///   [`ee_in_arm_frame`] of the measured joints; 0 without a target or joint states;
 /// - d = min(|d_bo|, distance from the footprint to the target's (x, y)), at most the scan's
 ///   range_max (the simulator's rule); [`RobotFeedback::MAX_DISTANCE`] with neither;
+/// - reach_margin and REACH_KNOWN: the fresh target's [`reach_margin`] in the arm frame
+///   (`arm_mount`), for case S3; without a target none;
 /// - f_tou: the newest fresh wrench's force, else 0; FAULT: another node took our name;
 /// - GUARDED: guarded, and the newest guard status is fresh and says it relays our topic.
 ///
@@ -96,6 +98,12 @@ pub fn assemble(p: &YouBotParams, cfg: &Ros1Config, dl: &Deadlines, i: &Inputs, 
         }
         _ => [0.0; 3],
     };
+    // the target's reach margin from where the base stands (case S3): the target in the arm frame
+    let margin = target.map(|t| {
+        let m = cfg.arm_mount;
+        reach_margin(p, [t[0] - m[0], t[1] - m[1], t[2] - m[2]])
+    });
+    let margin = margin.filter(|m| m.is_finite()).map(|m| m.clamp(-RobotFeedback::MAX_DISTANCE, RobotFeedback::MAX_DISTANCE));
     let d_bo = i.scan.and_then(|s| s.d_bo);
     let ceiling = i.scan.map(|s| s.range_max).unwrap_or(RobotFeedback::MAX_DISTANCE);
     let to_target = target.map(|t| point_box_distance([t[0], t[1]], [cfg.footprint[0] / 2.0, cfg.footprint[1] / 2.0]));
@@ -108,7 +116,9 @@ pub fn assemble(p: &YouBotParams, cfg: &Ros1Config, dl: &Deadlines, i: &Inputs, 
         status: bit(i.registered && joints_fresh, driver_status::CONNECTED)
             | bit(!(joints_fresh && odom_fresh && scan_fresh), driver_status::SENSORS_STALE)
             | bit(i.name_taken, driver_status::FAULT)
-            | bit(cfg.guarded && i.guard_relaying && fresh(i.guard_t, now, dl.guard_status), driver_status::GUARDED),
+            | bit(cfg.guarded && i.guard_relaying && fresh(i.guard_t, now, dl.guard_status), driver_status::GUARDED)
+            | bit(margin.is_some(), driver_status::REACH_KNOWN),
+        reach_margin: margin.unwrap_or(0.0),
         d: d.clamp(0.0, lim),
         d_bo: d_bo.unwrap_or([0.0; 2]).map(|x| x.clamp(-lim, lim)),
         d_st: d_st.map(|x| x.clamp(-lim, lim)),

@@ -8,7 +8,7 @@ const STATUS_CLASS = {
   running: "running", resuming: "resuming", stylus_stale: "stale", robot_stale: "stale",
   fault: "fault", starting: "idle", stopping: "idle",
 };
-const MODES = ["hold", "navigation", "manipulation", "blended"];
+const MODES = ["hold", "navigation", "manipulation", "blended", "reach-aware"];
 const ROBOT_FILL = "#1565c0"; // the base footprint (the browser test looks for this colour)
 
 let scene = null;          // the last scene message
