@@ -717,5 +717,46 @@ mod tests {
                 prop_assert!(got <= dist(other, [r, h]) + 1e-6, "reached {:?} ({got}), {:?} is nearer", e, other);
             }
         }
+
+        #[test]
+        fn the_reach_margin_is_the_signed_distance_from_the_reachable_set(
+            t1 in -2.9f64..2.85, lf in 0.0f64..1.0, tf in 0.0f64..1.0, dir in 0.0f64..TAU, out in 0.001f64..0.5
+        ) {
+            let yb = p();
+            let arm = |t1: f64, rh: [f64; 2]| [rh[0] * t1.cos(), -rh[0] * t1.sin(), rh[1]];
+            // a reachable point: margin ≤ 0; a point |m|·0.9 away in any direction in the rh-plane
+            // is still reachable (the margin never overstates the room inside)
+            let rh = reachable(lf, tf);
+            let m = reach_margin(&yb, arm(t1, rh));
+            prop_assert!(m <= 1e-6, "reachable {rh:?} at θ1 {t1}: margin {m}");
+            let step = 0.9 * (-m).max(0.0);
+            let q = [rh[0] + step * dir.cos(), rh[1] + step * dir.sin()];
+            prop_assert!(!ik(&yb, [t1, q[0], q[1]]).clamped || step < 1e-9, "{q:?} within {step} of {rh:?} is out of reach");
+            // a point out of reach: the margin is its distance to the IK's nearest reachable point
+            let far = [rh[0] + out * dir.cos(), rh[1] + out * dir.sin()];
+            let s = ik(&yb, [t1, far[0], far[1]]);
+            if s.clamped && far[0] > 0.0 {
+                let near = fk(&yb, &s.joints);
+                let want = (far[0] - near[1]).hypot(far[1] - near[2]);
+                let got = reach_margin(&yb, arm(t1, far));
+                prop_assert!((got - want).abs() < 1e-3, "{far:?}: margin {got} vs distance {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_reach_margin_behind_the_arm_counts_joint_1s_gap_and_nan_is_nan() {
+        let yb = p();
+        let (lo, hi) = kinematic_limits(&yb)[0];
+        // straight behind: θ1 = π lies in joint 1's gap; the arc to the nearer limit is > 0
+        let behind = reach_margin(&yb, [-0.3, 0.0, 0.2]);
+        let gap = (std::f64::consts::PI - hi).min(lo + std::f64::consts::PI);
+        assert!(behind > 0.3 * gap.sin() * 0.99, "behind: {behind}, gap {gap}");
+        // in front at a comfortable reach: inside by centimetres
+        let front = reach_margin(&yb, [0.3, 0.0, 0.15]);
+        assert!(front < -0.01, "front: {front}");
+        assert!(reach_margin(&yb, [f64::NAN, 0.0, 0.0]).is_nan());
+        // far away: the margin grows with the distance
+        assert!(reach_margin(&yb, [2.0, 0.0, 0.1]) > 1.4);
     }
 }

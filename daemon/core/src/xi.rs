@@ -288,45 +288,89 @@ pub fn handover(ra: &ReachAwareConfig, margin: f64) -> f64 {
     }
 }
 
+/// Pulling the stylus back (x̃ below −[`BLEND_X`]) the base holds from half the band on: it
+/// parks where pushing forward stopped it (ξ_v, falling smoothly, reaches 0 only as the margin
+/// reaches −band), and moving the arm back must not drag it away from the table.
+pub const BLEND_X: f64 = 0.25;
+/// A full pull-back (x̃ below −ESCAPE_X) backs the base away even with the target in reach, as
+/// Eq. 8 never stops backing away.
+pub const ESCAPE_X: f64 = 0.8;
+
+/// The base's authority under the reach-aware law at margin m and stylus x̃, and its partial
+/// derivatives (∂/∂x̃, ∂/∂m): λ(x̃)·A(m) + (1 − λ(x̃))·B(m, x̃) with A = 1 − s(−m/band) (pushing
+/// forward), B = 1 − s(−2m/band)·(1 − e(x̃)) (pulling back), λ = s((x̃ + BLEND_X)/(2·BLEND_X)),
+/// e = s((−x̃ − ESCAPE_X)/(1 − ESCAPE_X)).
+fn base_authority(ra: &ReachAwareConfig, m: f64, x: f64) -> (f64, f64, f64) {
+    if m.is_nan() {
+        return (1.0, 0.0, 0.0);
+    }
+    let x = unit(x);
+    let (b, free) = (ra.band, x.abs() < 1.0);
+    let (tf, tb) = (-m / b, -2.0 * m / b);
+    let tl = (x + BLEND_X) / (2.0 * BLEND_X);
+    let te = (-x - ESCAPE_X) / (1.0 - ESCAPE_X);
+    let (lam, e) = (smoothstep(tl), smoothstep(te));
+    let a = 1.0 - smoothstep(tf);
+    let bk = 1.0 - smoothstep(tb) * (1.0 - e);
+    let keep = lam * a + (1.0 - lam) * bk;
+    let d_lam = smoothstep_slope(tl) / (2.0 * BLEND_X);
+    let d_e = -smoothstep_slope(te) / (1.0 - ESCAPE_X);
+    let d_x = if free { d_lam * (a - bk) + (1.0 - lam) * smoothstep(tb) * d_e } else { 0.0 };
+    let d_m = lam * smoothstep_slope(tf) / b + (1.0 - lam) * (1.0 - e) * 2.0 * smoothstep_slope(tb) / b;
+    (keep.clamp(0.0, 1.0), d_x, d_m)
+}
+
 /// Case S3's ξ (SPEC §3.3): at distance `d` (m), normalised stylus (`x`, `y`) and the target's
 /// reach margin `margin` (m; None: no target known, and then the paper's Eq. 8 as in S2).
 ///
-/// ξ_v = (1 − w(m))·ξ_v,stop(d, x̃), w(m) = s(−m/band), s(t) = 3t² − 2t³ on [0, 1];
-/// ξ_v,stop: Eq. 8's ξ_v with (d1, d2) = (stop_d1, stop_d2);
-/// ξ_ω = 1 − (1 − ξ_v)(1 − ỹ^(2n)), ξ_r = 1 − ξ_v, ξ_θ = 1 − ξ_ω, ξ_h: Eq. 8's (d, d1, d2, k).
+/// ξ_v = K(m, x̃)·ξ_v,stop(d, x̃): K the base's authority ([`base_authority`]: 1 while m ≥ 0;
+/// pushing forward 1 − s(−m/band), s(t) = 3t² − 2t³ on [0, 1]; pulling back 0 from m = −band/2
+/// on, but a full pull-back escapes); ξ_v,stop: Eq. 8's ξ_v with (d1, d2) = (stop_d1, stop_d2);
+/// ξ_ω = 1 − (1 − ξ_v)(1 − ỹ^(2n)), ξ_r = 1 − ξ_v, ξ_θ = 1 − ξ_ω,
+/// ξ_h = 1 − (1 − ξ_h,8(d))(1 − w(m)) with ξ_h,8 Eq. 8's (d1, d2, k) and w = [`handover`]: the
+/// paper's near the tables, and all the way to 1 once the target is a band inside the reach.
 /// Continuous with a continuous first derivative in d, x̃, ỹ and m; every ξ in [0, 1].
 pub fn reach_aware_xi(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, y: f64, margin: Option<f64>) -> Xi {
     let paper = xi(sw, d, x, y);
     let Some(m) = margin else { return paper };
-    let xi_v = ((1.0 - handover(ra, m)) * xi(&ra.stop(sw), d, x, y).xi_v).clamp(0.0, 1.0);
+    let (keep, _, _) = base_authority(ra, m, x);
+    let xi_v = (keep * xi(&ra.stop(sw), d, x, y).xi_v).clamp(0.0, 1.0);
     let y = unit(y);
     let y2n = (y * y).powi(sw.n as i32);
     let xi_omega = (1.0 - (1.0 - xi_v) * (1.0 - y2n)).clamp(0.0, 1.0);
-    Xi { xi_v, xi_omega, xi_theta: 1.0 - xi_omega, xi_r: 1.0 - xi_v, xi_h: paper.xi_h }
+    // the arm's height (and the attraction's weight) follows the hand-over too, else a base
+    // that stops short of λ leaves the arm unable to reach down
+    let w = handover(ra, m);
+    let xi_h = (1.0 - (1.0 - paper.xi_h) * (1.0 - w)).clamp(0.0, 1.0);
+    Xi { xi_v, xi_omega, xi_theta: 1.0 - xi_omega, xi_r: 1.0 - xi_v, xi_h }
 }
 
 /// [`reach_aware_xi`]'s dependence on the stylus, as [`xi_gradient`] gives Eq. 8's (the margin
 /// depends on where the base stands, not on the stylus).
 pub fn reach_aware_gradient(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, y: f64, margin: Option<f64>) -> XiGradient {
     let Some(m) = margin else { return xi_gradient(sw, d, x, y) };
-    let keep = 1.0 - handover(ra, m);
-    let stop = xi_gradient(&ra.stop(sw), d, x, y);
+    let (keep, keep_x, _) = base_authority(ra, m, x);
+    let stop_cfg = ra.stop(sw);
+    let stop = xi(&stop_cfg, d, x, y).xi_v;
+    let stop_x = xi_gradient(&stop_cfg, d, x, y).xi_v_x;
     let xi_v = reach_aware_xi(sw, ra, d, x, y, margin).xi_v;
     let free = |v: f64| v.is_finite() && v.abs() < 1.0;
     let yc = unit(y);
     let y2n = (yc * yc).powi(sw.n as i32);
-    let xi_v_x = keep * stop.xi_v_x;
+    let xi_v_x = keep_x * stop + keep * stop_x;
     let xi_omega_y = if free(y) { (1.0 - xi_v) * 2.0 * sw.n as f64 * yc.powi(2 * sw.n as i32 - 1) } else { 0.0 };
-    XiGradient { xi_v_x, xi_omega_x: (1.0 - y2n) * xi_v_x, xi_omega_y }
+    let g = XiGradient { xi_v_x, xi_omega_x: (1.0 - y2n) * xi_v_x, xi_omega_y };
+    if [g.xi_v_x, g.xi_omega_x, g.xi_omega_y].iter().all(|v| v.is_finite()) {
+        g
+    } else {
+        XiGradient::default()
+    }
 }
 
-/// ∂ξ_v/∂m of [`reach_aware_xi`] (for tests and the evaluator): −(ξ_v,stop)·w'(m).
+/// ∂ξ_v/∂m of [`reach_aware_xi`] at ỹ = 0 (for tests and the evaluator).
 pub fn reach_aware_dxi_v_dm(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, m: f64) -> f64 {
-    if m.is_nan() {
-        return 0.0;
-    }
-    let t = -m / ra.band;
-    xi(&ra.stop(sw), d, x, 0.0).xi_v * smoothstep_slope(t) / ra.band
+    let (_, _, keep_m) = base_authority(ra, m, x);
+    xi(&ra.stop(sw), d, x, 0.0).xi_v * keep_m
 }
 
 /// Where ξ comes from in a case, with what it depends on besides the stylus.
@@ -613,5 +657,156 @@ mod tests {
             prop_assert!(b.xi_v >= a.xi_v - 1e-12);
             prop_assert!(b.xi_h <= a.xi_h + 1e-12);
         }
+
+        // ---- case S3, the reach-aware law ----
+
+        #[test]
+        fn s3_in_range_and_coupled(d in 0.0f64..5.0, x in -1.0f64..=1.0, y in -1.0f64..=1.0, m in -1.0f64..1.0) {
+            let (c, ra) = (cfg(), ReachAwareConfig::default());
+            let k = reach_aware_xi(&c, &ra, d, x, y, Some(m));
+            for v in all(&k) {
+                prop_assert!(v.is_finite() && (0.0..=1.0).contains(&v));
+            }
+            prop_assert_eq!(k.xi_r, 1.0 - k.xi_v);
+            prop_assert_eq!(k.xi_theta, 1.0 - k.xi_omega);
+            // without sideways push ξ_θ = ξ_r = 1 − ξ_v
+            let k0 = reach_aware_xi(&c, &ra, d, x, 0.0, Some(m));
+            prop_assert!((k0.xi_theta - k0.xi_r).abs() < 1e-15);
+            // ξ_h: Eq. 8's, or more as the hand-over goes on (1 once it is done)
+            let h8 = xi(&c, d, x, y).xi_h;
+            prop_assert!(k.xi_h >= h8 - 1e-15 && (m > -ra.band || k.xi_h == 1.0), "ξ_h {} vs Eq. 8's {h8} at m {m}", k.xi_h);
+            if m >= 0.0 { prop_assert!((k.xi_h - h8).abs() < 1e-15); }
+        }
+
+        #[test]
+        fn s3_is_c1_in_every_input(d in 0.0f64..3.0, x in -0.99f64..0.99, y in -0.99f64..0.99, m in -0.2f64..0.2) {
+            // C¹: the numerical derivative in each input matches from both sides (a kink would
+            // show as a jump between the one-sided slopes), and the stylus gradient the force
+            // mapping uses is the function's own
+            let (c, ra) = (cfg(), ReachAwareConfig::default());
+            let f = |d: f64, x: f64, y: f64, m: f64| reach_aware_xi(&c, &ra, d, x, y, Some(m)).xi_v;
+            let h = 1e-6;
+            for (name, l, r, c0) in [
+                ("m", f(d, x, y, m - h), f(d, x, y, m + h), f(d, x, y, m)),
+                ("d", f(d - h, x, y, m), f(d + h, x, y, m), f(d, x, y, m)),
+                ("x", f(d, x - h, y, m), f(d, x + h, y, m), f(d, x, y, m)),
+            ] {
+                let (left, right) = ((c0 - l) / h, (r - c0) / h);
+                prop_assert!((left - right).abs() < 1e-3 * (1.0 + left.abs()), "∂ξ_v/∂{name}: {left} vs {right}");
+            }
+            let g = reach_aware_gradient(&c, &ra, d, x, y, Some(m));
+            let num = (f(d, x + h, y, m) - f(d, x - h, y, m)) / (2.0 * h);
+            prop_assert!((g.xi_v_x - num).abs() < 1e-4 * (1.0 + num.abs()), "∂ξ_v/∂x̃ {} vs {num}", g.xi_v_x);
+            let w = |y: f64| reach_aware_xi(&c, &ra, d, x, y, Some(m)).xi_omega;
+            let num_y = (w(y + h) - w(y - h)) / (2.0 * h);
+            prop_assert!((g.xi_omega_y - num_y).abs() < 1e-4 * (1.0 + num_y.abs()), "∂ξ_ω/∂ỹ {} vs {num_y}", g.xi_omega_y);
+            let dm = reach_aware_dxi_v_dm(&c, &ra, d, x, m);
+            let num_m = (f(d, x, 0.0, m + h) - f(d, x, 0.0, m - h)) / (2.0 * h);
+            prop_assert!((dm - num_m).abs() < 1e-4 * (1.0 + num_m.abs()), "∂ξ_v/∂m {dm} vs {num_m}");
+        }
+
+        #[test]
+        fn s3_keeps_the_base_until_the_target_is_reachable(m in 0.0f64..2.0, x in -1.0f64..=1.0, y in -1.0f64..=1.0) {
+            // nothing near (d beyond the stop's reach): full authority to the base while m ≥ 0
+            let (c, ra) = (cfg(), ReachAwareConfig::default());
+            let k = reach_aware_xi(&c, &ra, 1.0, x, y, Some(m));
+            prop_assert!(k.xi_v > 1.0 - 1e-9, "ξ_v {} at margin {m}", k.xi_v);
+        }
+    }
+
+    #[test]
+    fn s3_pulling_back_moves_the_arm_not_the_base_unless_pulled_all_the_way() {
+        let (c, ra) = (cfg(), ReachAwareConfig::default());
+        let at = |x, m| reach_aware_xi(&c, &ra, 1.0, x, 0.0, Some(m)).xi_v;
+        // where pushing forward leaves the base (still a little inside the band's end)
+        let parked = -0.9 * ra.band;
+        assert!(at(1.0, parked) > 0.0 && at(1.0, parked) < 0.05, "{}", at(1.0, parked));
+        for x in [-0.3, -0.5, -0.7, -0.8] {
+            assert_eq!(at(x, parked), 0.0, "pulled back to {x}");
+        }
+        assert_eq!(at(-1.0, parked), 1.0, "a full pull-back backs away");
+        // out of reach the base follows every push
+        for x in [-1.0, -0.5, 0.0, 0.5, 1.0] {
+            assert_eq!(at(x, 0.01), 1.0);
+        }
+        // backing away stays possible while the target is only just in reach
+        assert!(at(-0.5, -0.1 * ra.band) > 0.85);
+    }
+
+    #[test]
+    fn s3_hands_over_across_the_band_and_stops_for_obstacles() {
+        let (c, ra) = (cfg(), ReachAwareConfig::default());
+        let at = |d, x, m| reach_aware_xi(&c, &ra, d, x, 0.0, m).xi_v;
+        // far from anything: 1 out of reach, ½ half way through the band, 0 a band inside
+        assert_eq!(at(1.0, 1.0, Some(0.0)), at(1.0, 1.0, Some(0.3)));
+        close(at(1.0, 1.0, Some(-0.025)), 0.5 * at(1.0, 1.0, Some(0.0)), 1e-12);
+        assert_eq!(at(1.0, 1.0, Some(-0.05)), 0.0);
+        assert_eq!(at(1.0, 1.0, Some(-0.3)), 0.0);
+        // where Eq. 8 has already slowed the base (d = 0.3 < d2, pushing forward), S3 has not
+        assert!(xi(&c, 0.3, 1.0, 0.0).xi_v < 0.6 && at(0.3, 1.0, Some(0.1)) > 0.99);
+        // an obstacle within the stop: pushing towards it stops the base, backing away never
+        assert!(at(0.05, 1.0, Some(0.5)) < 1e-3);
+        assert_eq!(at(0.05, -1.0, Some(0.5)), 1.0);
+        // no target known, or a NaN margin: S2 (Eq. 8), and out of reach
+        for d in [0.1, 0.25, 0.4, 2.0] {
+            assert_eq!(reach_aware_xi(&c, &ra, d, 0.5, 0.3, None), xi(&c, d, 0.5, 0.3));
+        }
+        assert_eq!(at(1.0, 1.0, Some(f64::NAN)), at(1.0, 1.0, Some(1.0)));
+    }
+
+    #[test]
+    fn s3_does_not_chatter_when_margin_and_d_are_noisy_at_the_band_edges() {
+        // A margin hovering at the band's outer edge (0) and at its inner edge (−band), and d
+        // hovering at the stop, with Gaussian noise: no state, no hysteresis, so ξ_v moves only
+        // as its (zero) slope at the edges lets it: it never crosses the band's middle (½), and
+        // its excursions stay small. Compare Eq. 8 with d noisy around d2 (its band's middle).
+        let (c, ra) = (cfg(), ReachAwareConfig::default());
+        let mut rng = shm_types::rng::XorShift64::new(7);
+        let mut gauss = || {
+            let (u1, u2) = (rng.next_f64().max(1e-12), rng.next_f64());
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        };
+        let sigma_m = 0.005; // 5 mm of margin noise (the laser's and the odometry's)
+        let sigma_d = 0.01; // d's σ = 1 cm
+        let (mut lo_out, mut hi_in) = (1.0f64, 0.0f64);
+        let (mut crossings, mut last_above) = (0, true);
+        for _ in 0..20_000 {
+            let m = sigma_m * gauss();
+            let d = 1.0 + sigma_d * gauss();
+            let v = reach_aware_xi(&c, &ra, d, 1.0, 0.0, Some(m)).xi_v;
+            lo_out = lo_out.min(v);
+            if (v > 0.5) != last_above {
+                crossings += 1;
+                last_above = v > 0.5;
+            }
+            let v_in = reach_aware_xi(&c, &ra, d, 1.0, 0.0, Some(-ra.band + sigma_m * gauss())).xi_v;
+            hi_in = hi_in.max(v_in);
+        }
+        assert_eq!(crossings, 0);
+        // 3(σ/band)² per σ: with 4σ excursions ≤ 3·(4·0.1)² ≈ 0.5 is the bound; typical far less
+        assert!(lo_out > 0.5 && hi_in < 0.5, "outer edge min ξ_v {lo_out}, inner edge max {hi_in}");
+        // noise on d where S2's ξ_v hovers (pushing forward at d ≈ d2, its band's middle) with
+        // the target still out of reach: S2 crosses ½ again and again, S3 stays with the base
+        let (mut s2_crossings, mut s2_above, mut s3_min) = (0, true, 1.0f64);
+        for _ in 0..5_000 {
+            let d = c.d2 + sigma_d * gauss();
+            let above = xi(&c, d, 1.0, 0.0).xi_v > 0.5;
+            s2_crossings += (above != s2_above) as u32;
+            s2_above = above;
+            s3_min = s3_min.min(reach_aware_xi(&c, &ra, d, 1.0, 0.0, Some(0.1 + sigma_m * gauss())).xi_v);
+        }
+        assert!(s2_crossings > 100, "Eq. 8 at d2 with noise crossed ½ only {s2_crossings} times");
+        assert!(s3_min > 0.99, "S3 out of reach at d ≈ d2: ξ_v down to {s3_min}");
+    }
+
+    #[test]
+    fn s3_parameters_are_validated_with_their_keys() {
+        let c = cfg();
+        let bad = |ra: ReachAwareConfig| ra.validate("mapping.reach_aware", &c).unwrap_err().key;
+        assert_eq!(bad(ReachAwareConfig { band: 0.0, ..Default::default() }), "mapping.reach_aware.band");
+        assert_eq!(bad(ReachAwareConfig { band: f64::NAN, ..Default::default() }), "mapping.reach_aware.band");
+        assert_eq!(bad(ReachAwareConfig { stop_d1: 0.2, ..Default::default() }), "mapping.reach_aware.stop_d1");
+        assert_eq!(bad(ReachAwareConfig { stop_d2: 3.0, ..Default::default() }), "mapping.reach_aware.stop_d2");
+        assert!(ReachAwareConfig::default().validate("mapping.reach_aware", &c).is_ok());
     }
 }

@@ -135,6 +135,10 @@ pub struct CellStats {
     pub runs_with_collision: usize,
     pub peak_force_mean: f64,
     pub switches_mean: f64,
+    /// time in the hand-over band per completed run: mean over operators (each operator's mean)
+    /// and its 95 % half-width, s
+    pub handover_mean: f64,
+    pub handover_ci: f64,
     pub slips: Slips,
     /// the reasons runs gave up or failed, distinct, in order
     pub reasons: Vec<String>,
@@ -177,7 +181,20 @@ pub fn cell(runs: &[&RunResult]) -> CellStats {
         }
     }
     let n = runs.len().max(1) as f64;
+    let mut ops: Vec<u64> = runs.iter().map(|r| r.spec.operator).collect();
+    ops.sort_unstable();
+    ops.dedup();
+    let band: Vec<f64> = ops
+        .into_iter()
+        .filter_map(|o| {
+            let b: Vec<f64> = runs.iter().filter(|r| r.spec.operator == o && r.summary.completed).map(|r| r.summary.handover_s).collect();
+            (!b.is_empty()).then(|| b.iter().sum::<f64>() / b.len() as f64)
+        })
+        .collect();
+    let (handover_mean, handover_ci) = mean_ci(&band);
     CellStats {
+        handover_mean,
+        handover_ci,
         runs: runs.len(),
         completed: runs.iter().filter(|r| r.summary.completed).count(),
         t_mean,
@@ -213,7 +230,7 @@ mod tests {
     fn run(op: u64, k: u64, t: f64) -> RunResult {
         RunResult {
             spec: RunSpec { condition: 0, operator: op, repeat: k },
-            summary: TaskSummary { completed: t.is_finite(), t_task_s: t, mode_switches: 3, collisions: 0, min_obstacle_distance_m: 0.1, peak_force_n: 1.0 },
+            summary: TaskSummary { completed: t.is_finite(), t_task_s: t, mode_switches: 3, collisions: 0, min_obstacle_distance_m: 0.1, peak_force_n: 1.0, handover_s: 0.0 },
             slips: Slips::default(),
             presses: [3, 2],
             gave_up: None,

@@ -29,7 +29,7 @@ pub fn check(stack: &StackConfig, world: &World) -> Result<(), String> {
     let m = stack.robot.sim.arm_mount;
     let op = stack.operator();
     // automatic switching stops the base farther from the tables (see `auto_gap`)
-    let automatic = crate::operator_switching(stack.mapping.case.switching) == haptic_driver::operator::Switching::Automatic;
+    let automatic = crate::operator_switching(stack.mapping.case.switching) != haptic_driver::operator::Switching::Manual;
     let mut from = room.start;
     for k in 0..room.n_steps as usize {
         let (o, p) = (room.objects[k], room.places[k]);

@@ -21,7 +21,7 @@ pub mod view;
 pub fn operator_switching(s: teleop_core::cases::Switching) -> haptic_driver::operator::Switching {
     match s {
         teleop_core::cases::Switching::Manual => haptic_driver::operator::Switching::Manual,
-        // S3 switches by itself too: no button; the operator drives in until the arm takes over
-        teleop_core::cases::Switching::Automatic | teleop_core::cases::Switching::ReachAware => haptic_driver::operator::Switching::Automatic,
+        teleop_core::cases::Switching::Automatic => haptic_driver::operator::Switching::Automatic,
+        teleop_core::cases::Switching::ReachAware => haptic_driver::operator::Switching::ReachAware,
     }
 }

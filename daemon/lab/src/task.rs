@@ -20,6 +20,9 @@ pub struct TaskSummary {
     pub min_obstacle_distance_m: f64,
     /// the largest |F_e| the mapper commanded, N
     pub peak_force_n: f64,
+    /// time the running mapper spent in the hand-over band, 0.05 < ξ_v < 0.95 (neither the
+    /// base's nor the arm's alone), s; 0 in the manual cases
+    pub handover_s: f64,
 }
 
 impl TaskSummary {
@@ -32,6 +35,7 @@ impl TaskSummary {
             "collisions": self.collisions,
             "min_obstacle_distance_m": num(self.min_obstacle_distance_m),
             "peak_force_n": self.peak_force_n,
+            "handover_s": self.handover_s,
         })
     }
 }
@@ -143,7 +147,12 @@ pub struct TaskMonitor {
     collisions: u64,
     min_clearance: f64,
     peak_force: f64,
+    handover_s: f64,
+    last_force_stamp: Option<u64>,
 }
+
+/// The hand-over band of [`TaskSummary::handover_s`].
+pub const HANDOVER_BAND: (f64, f64) = (0.05, 0.95);
 
 impl TaskMonitor {
     /// `start_s`: the run's start on the clock later calls use.
@@ -156,6 +165,8 @@ impl TaskMonitor {
             collisions: 0,
             min_clearance: f64::INFINITY,
             peak_force: 0.0,
+            handover_s: 0.0,
+            last_force_stamp: None,
         }
     }
 
@@ -181,8 +192,14 @@ impl TaskMonitor {
             self.peak_force = self.peak_force.max(n);
         }
         let running = f.status == MapperStatus::Running as u32 || f.status == MapperStatus::Resuming as u32;
+        // the time since the previous force (at most 20 ms: a gap is not time in the band)
+        let dt = self.last_force_stamp.map_or(0.0, |p| (f.stamp_ns.saturating_sub(p) as f64 * 1e-9).min(0.02));
+        self.last_force_stamp = Some(f.stamp_ns);
         if !running || !f.xi.xi_v.is_finite() {
             return;
+        }
+        if f.xi.xi_v > HANDOVER_BAND.0 && f.xi.xi_v < HANDOVER_BAND.1 {
+            self.handover_s += dt;
         }
         let now = match self.navigating {
             None => f.xi.xi_v >= 0.5,
@@ -207,6 +224,7 @@ impl TaskMonitor {
             collisions: self.collisions,
             min_obstacle_distance_m: if self.min_clearance.is_finite() { self.min_clearance } else { f64::NAN },
             peak_force_n: self.peak_force,
+            handover_s: self.handover_s,
         }
     }
 }
@@ -267,6 +285,22 @@ mod tests {
         assert_eq!(m.summary().mode_switches, 2, "a hold's ξ = 0 is no switch");
         m.on_force(&force(0.0, MapperStatus::Running, 0.0));
         assert_eq!(m.summary().mode_switches, 3);
+    }
+
+    #[test]
+    fn time_in_the_hand_over_band_counts_between_force_stamps() {
+        let mut m = TaskMonitor::new(0.0);
+        let ms = 1_000_000u64;
+        for (k, v) in [1.0, 0.9, 0.5, 0.2, 0.04, 0.3].into_iter().enumerate() {
+            m.on_force(&ForceCommand { stamp_ns: (k as u64 + 1) * ms, ..force(v, MapperStatus::Running, 0.0) });
+        }
+        // in the band: 0.9, 0.5, 0.2, 0.3 (1 ms each); a 50 ms gap counts 20 ms at most
+        assert!((m.summary().handover_s - 0.004).abs() < 1e-12, "{}", m.summary().handover_s);
+        m.on_force(&ForceCommand { stamp_ns: 56 * ms, ..force(0.5, MapperStatus::Running, 0.0) });
+        assert!((m.summary().handover_s - 0.024).abs() < 1e-12);
+        // a hold is no time in the band
+        m.on_force(&ForceCommand { stamp_ns: 57 * ms, ..force(0.5, MapperStatus::StylusStale, 0.0) });
+        assert!((m.summary().handover_s - 0.024).abs() < 1e-12);
     }
 
     #[test]

@@ -105,7 +105,7 @@ impl Operator {
             reach: self.reach_now,
             standoff: self.p.standoff.min(self.reach_now),
             mount: [m[0], m[1]],
-            gap: if self.switching == Switching::Automatic { self.p.auto_gap } else { plan::PARK_GAP },
+            gap: if self.manual() { plan::PARK_GAP } else { self.p.auto_gap },
         });
         self.requested_at = t;
         self.stroke = None;
@@ -158,7 +158,7 @@ impl Operator {
                 // pulls back only a little, and learns where the base takes over
                 // automatic: pulling back hands the motion to the base; a trained operator pulls
                 // back only a little from where the arm took over, and learns where the base does
-                self.x_floor = if self.manual() { f64::NEG_INFINITY } else { self.hand.x - 0.008 };
+                self.x_floor = if self.xi_follows_stylus() { self.hand.x - 0.008 } else { f64::NEG_INFINITY };
                 self.x_learnt = f64::NEG_INFINITY;
                 self.y_limit = f64::INFINITY;
                 self.last_stroke = None;
@@ -335,8 +335,14 @@ impl Operator {
         let goal = s.goal_xy;
         let s_true = (goal[0] - mount[0]).hypot(goal[1] - mount[1]);
         let judged = s_true * (1.0 + self.judgement);
-        // first face the goal
+        // first face the goal, unless the system has already given the arm the stylus (an
+        // automatic switch that hands over by reach may do so before the base faces the goal:
+        // a person then reaches from there, the base no longer turns)
         let facing_err = wrap(phi - yaw);
+        if !self.manual() && self.seen_xi_v < ARM_HAS_IT && (s_true <= self.reach_now || self.base_still()) {
+            self.enter(Phase::Reach);
+            return;
+        }
         if along < 0.05 && facing_err.abs() > 0.3 && self.since.is_none() {
             self.steer(facing_err, 0.0);
             return;
@@ -491,7 +497,7 @@ impl Operator {
         }
         // strokes the stylus cannot make, or that get no closer (near the target: for long),
         // mean the arm cannot get there from here
-        let limit = if self.manual() { 3 } else { 5 };
+        let limit = if self.xi_follows_stylus() { 5 } else { 3 };
         let far = e > 4.0 * self.p.tolerance;
         if (far && self.no_progress >= limit) || self.clipped >= 3 || self.no_progress >= 3 * limit {
             return self.arm_short(t, s, err);
@@ -500,7 +506,7 @@ impl Operator {
         let j = self.model;
         let lambda2 = 1e-4;
         let step = (j.transpose() * j + Matrix3::identity() * lambda2).try_inverse().map(|m| m * j.transpose() * e3).unwrap_or_else(Vector3::zeros);
-        let trust = if self.manual() { 0.08 } else { 0.03 };
+        let trust = if self.xi_follows_stylus() { 0.03 } else { 0.08 };
         let step = if step.norm() > trust { step * (trust / step.norm()) } else { step };
         let want = self.hand + step;
         let mut to = want;

@@ -57,7 +57,11 @@ use std::f64::consts::PI;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Switching {
     Manual,
+    /// Eq. 8: ξ moves with the distance and the stylus
     Automatic,
+    /// case S3: ξ moves with the target's reach margin; once the arm has it, pulling the stylus
+    /// back does not hand the motion back to the base
+    ReachAware,
 }
 
 impl Switching {
@@ -66,6 +70,7 @@ impl Switching {
         match self {
             Switching::Manual => "manual",
             Switching::Automatic => "automatic",
+            Switching::ReachAware => "reach-aware",
         }
     }
 }
@@ -507,6 +512,12 @@ impl Operator {
 
     fn manual(&self) -> bool {
         self.switching == Switching::Manual
+    }
+
+    /// The stylus itself moves ξ near the tables (Eq. 8: pulling back hands the motion back to
+    /// the base), so the operator reaches with care: a floor under the push, short strokes.
+    fn xi_follows_stylus(&self) -> bool {
+        self.switching == Switching::Automatic
     }
 }
 

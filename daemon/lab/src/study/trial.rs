@@ -31,6 +31,8 @@ impl TaskResult {
             collisions: count("collisions")?,
             min_obstacle_distance_m: number("min_obstacle_distance_m")?,
             peak_force_n: number("peak_force_n")?,
+            // (absent from summaries written before it was measured)
+            handover_s: number("handover_s").map(|v| if v.is_nan() { 0.0 } else { v })?,
         })
     }
 }

@@ -138,6 +138,7 @@ impl WaitArg {
 enum OperatorArg {
     Manual,
     Automatic,
+    ReachAware,
 }
 
 impl OperatorArg {
@@ -145,6 +146,7 @@ impl OperatorArg {
         match self {
             OperatorArg::Manual => Switching::Manual,
             OperatorArg::Automatic => Switching::Automatic,
+            OperatorArg::ReachAware => Switching::ReachAware,
         }
     }
 }
@@ -156,7 +158,7 @@ mod cli_tests {
     /// teleopd passes `Switching::name()` as `--operator`: the CLI must read it back.
     #[test]
     fn operator_names_round_trip() {
-        for s in [Switching::Manual, Switching::Automatic] {
+        for s in [Switching::Manual, Switching::Automatic, Switching::ReachAware] {
             assert_eq!(OperatorArg::from_str(s.name(), false).map(OperatorArg::switching), Ok(s));
         }
     }

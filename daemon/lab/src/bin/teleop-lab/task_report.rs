@@ -168,7 +168,7 @@ pub fn run(mut args: Args) -> Result<i32> {
         args.worlds = default_worlds();
     }
     if args.cases.is_empty() {
-        args.cases = vec![Case::S1, Case::C2, Case::C3, Case::C4, Case::S2];
+        args.cases = vec![Case::S1, Case::C2, Case::C3, Case::C4, Case::S2, Case::S3];
     }
     if !(args.seconds.is_finite() && args.seconds > 0.0) {
         bail!("--seconds must be positive");
@@ -289,6 +289,36 @@ pub fn run(mut args: Args) -> Result<i32> {
             _ => "—".into(),
         };
         writeln!(md, "| {w} | {} | {} | {} | {} | {} |", ratio(&Case::S1.system().label()), ratio(S1_KV), ratio(&Case::C3.system().label()), ratio(&Case::C4.system().label()), ratio(&Case::C2.system().label()))?;
+    }
+    if args.cases.contains(&Case::S3) {
+        writeln!(md)?;
+        writeln!(md, "Case S3 (reach-aware switching, beyond the paper) against S2 and S1, paired by operator; the time per completed run in the hand-over band (0.05 < ξ_v < 0.95), mean ± 95 % CI over operators:")?;
+        writeln!(md)?;
+        writeln!(md, "| world | T_task S3 (s) | S3 / S2 | S3 / S1 at k_v | S3 / S1 | hand-over band S2 (s) | hand-over band S3 (s) | collisions S2, S3 | peak \\|F_e\\| S2, S3 (N) |")?;
+        writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
+        let s3 = Case::S3.label();
+        for w in &worlds {
+            let pair = |a: &str, b: &str| match (find(w, a, ""), find(w, b, "")) {
+                (Some(a), Some(b)) => fmt_ratio(paired_ratio(&of(a), &of(b))),
+                _ => "—".into(),
+            };
+            let stat = |label: &str| find(w, label, "").map(|k| cell(&of(k)));
+            let (Some(c2), Some(c3)) = (stat(&s2), stat(&s3)) else { continue };
+            writeln!(
+                md,
+                "| {w} | {} | {} | {} | {} | {} | {} | {}, {} | {:.2}, {:.2} |",
+                fmt_ci(c3.t_mean, c3.t_ci),
+                pair(&s2, &s3),
+                pair(S1_KV, &s3),
+                pair(&Case::S1.system().label(), &s3),
+                fmt_ci(c2.handover_mean, c2.handover_ci),
+                fmt_ci(c3.handover_mean, c3.handover_ci),
+                c2.collisions,
+                c3.collisions,
+                c2.peak_force_mean,
+                c3.peak_force_mean
+            )?;
+        }
     }
     writeln!(md)?;
     writeln!(md, "| | T_task S1 (s) | T_task S2 (s) | S2 / S1 |")?;
