@@ -167,6 +167,10 @@ fn robot_inputs_reach_the_state_and_the_feedback() {
     // d = min(|d_bo| = 0.8, footprint → target (0.6 − 0.29 = 0.31))
     assert!((st.d - 0.31).abs() < 1e-9, "d = {}", st.d);
     assert_eq!(st.f_tou, [1.0, -2.0, 3.0]);
+    // case S3's reach margin of that target, from the arm mount and the youBot's kinematics
+    assert!(st.has(driver_status::REACH_KNOWN));
+    let m = robot_proxy::kinematics::reach_margin(&p, [0.6 - mnt[0], 0.1 - mnt[1], 0.3 - mnt[2]]);
+    assert!((st.reach_margin - m).abs() < 1e-12 && m.is_finite(), "{} vs {m}", st.reach_margin);
 
     // The whole scan, for the view and the recorders: once per scan received, invalid returns 0.
     let mut scan = shm_types::LaserScan::default();
@@ -206,6 +210,9 @@ fn robot_inputs_reach_the_state_and_the_feedback() {
         assert!(Instant::now() < end, "NaN target did not clear d_st");
         std::thread::sleep(Duration::from_millis(20));
     }
+    // without a target no margin: S3 switches as S2
+    let st = d.read(now_ns());
+    assert!(!st.has(driver_status::REACH_KNOWN) && st.reach_margin == 0.0);
 
     // Staleness: the laser stops → sensors_stale after its 0.5 s deadline, still connected;
     // the joint states stop → not connected.

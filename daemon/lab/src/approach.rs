@@ -69,3 +69,13 @@ pub fn band_rms(ticks: &[ApproachTick], keep: impl Fn(&ApproachTick) -> bool) ->
     }
     (sel.iter().sum::<f64>() / sel.len() as f64).sqrt()
 }
+
+/// ξ_v every 10 ms from 10 s of driving before the first approach until the grasp, time from
+/// the start of that window (the series of [`crate::plot::plot_handover`]); and the time in the
+/// hand-over band (0.05 < ξ_v < 0.95) in it, s.
+pub fn xi_v_series(a: &Approach) -> (Vec<(f64, f64)>, f64) {
+    let t_start = a.ticks.first().map(|k| k.t).unwrap_or(0.0) - 10.0;
+    let all: Vec<&ApproachTick> = a.free.iter().filter(|k| k.t >= t_start).chain(a.ticks.iter()).collect();
+    let band = all.iter().filter(|k| k.xi_v > crate::task::HANDOVER_BAND.0 && k.xi_v < crate::task::HANDOVER_BAND.1).count() as f64 * 1e-3;
+    (all.iter().step_by(10).map(|k| (k.t - t_start, k.xi_v)).collect(), band)
+}

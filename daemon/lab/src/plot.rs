@@ -490,3 +490,20 @@ pub fn plot_approach(ticks: &[ApproachTick], case: &str, out_dir: &Path) -> Resu
     )?;
     Ok(vec![a, b])
 }
+
+/// Writes `handover_xi_v.svg`: ξ_v through the first approach of each named series (time from
+/// the start of its approach window, s), like the paper's Fig. 12; one curve per case.
+pub fn plot_handover(series: &[(String, Vec<(f64, f64)>)], world: &str, out_dir: &Path) -> Result<Vec<PathBuf>, String> {
+    if series.iter().all(|(_, p)| p.len() < 2) {
+        return Err("no ticks to plot".into());
+    }
+    std::fs::create_dir_all(out_dir).map_err(|e| format!("{}: {e}", out_dir.display()))?;
+    let t_max = series.iter().flat_map(|(_, p)| p.last().map(|q| q.0)).fold(1.0, f64::max);
+    let curves = series.iter().map(|(label, p)| Curve { label: format!("ξ_v, {label}"), points: p.clone(), marker: false }).collect();
+    let title = format!("ξ_v through the first approach to the work table ({world} world)");
+    let f = write(
+        &Figure { title: &title, x_desc: "t from the last 10 s of driving (s)", y_desc: "ξ_v", x: (0.0, t_max), y: (-0.02, 1.05), legend: SeriesLabelPosition::UpperRight, curves },
+        out_dir.join("handover_xi_v.svg"),
+    )?;
+    Ok(vec![f])
+}

@@ -9,7 +9,7 @@ use teleop_lab::stack::StackConfig;
 
 /// The run bound, simulated s.
 const BOUND_S: f64 = 600.0;
-const CASES: [Case; 5] = [Case::S1, Case::C2, Case::C3, Case::C4, Case::S2];
+const CASES: [Case; 6] = [Case::S1, Case::C2, Case::C3, Case::C4, Case::S2, Case::S3];
 
 fn world_file(name: &str) -> String {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/worlds").join(format!("{name}.toml"));

@@ -335,16 +335,18 @@ impl Operator {
         let goal = s.goal_xy;
         let s_true = (goal[0] - mount[0]).hypot(goal[1] - mount[1]);
         let judged = s_true * (1.0 + self.judgement);
-        // first face the goal, unless the system has already given the arm the stylus (an
-        // automatic switch that hands over by reach may do so before the base faces the goal:
-        // a person then reaches from there, the base no longer turns)
+        // first face the goal (a full sideways push turns the base even once the arm has the
+        // stylus)
         let facing_err = wrap(phi - yaw);
-        if !self.manual() && self.seen_xi_v < ARM_HAS_IT && (s_true <= self.reach_now || self.base_still()) {
-            self.enter(Phase::Reach);
-            return;
-        }
         if along < 0.05 && facing_err.abs() > 0.3 && self.since.is_none() {
             self.steer(facing_err, 0.0);
+            return;
+        }
+        // facing it, with the stylus already given to the arm (a switch that hands over by
+        // reach does so as soon as the target is in reach, wherever d stands): reach from here
+        // (under Eq. 8 a smaller push still lets the base creep closer: that operator goes on)
+        if self.switching == Switching::ReachAware && self.seen_xi_v < ARM_HAS_IT && (s_true <= self.reach_now || self.base_still()) {
+            self.enter(Phase::Reach);
             return;
         }
         self.since.get_or_insert(t);

@@ -53,7 +53,7 @@ impl RobotDriver for SimDriver {
         self.advance(now_ns);
         let o = &self.out;
         let holding = if o.events.holding.is_some() { driver_status::GRIPPER_HOLDING } else { 0 };
-        let margin = o.reach_margin.filter(|m| m.is_finite()).map(|m| m.clamp(-RobotFeedback::MAX_DISTANCE, RobotFeedback::MAX_DISTANCE));
+        let margin = self.sim.reach_margin().filter(|m| m.is_finite()).map(|m| m.clamp(-RobotFeedback::MAX_DISTANCE, RobotFeedback::MAX_DISTANCE));
         let reach = if margin.is_some() { driver_status::REACH_KNOWN } else { 0 };
         RobotFeedback {
             status: driver_status::CONNECTED | driver_status::SIMULATED | holding | reach,

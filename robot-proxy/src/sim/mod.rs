@@ -206,9 +206,6 @@ pub struct SimOutput {
     /// d_st: fingertip → current target, base axes, m: the object's centre until it is held,
     /// then the fingertip position that sets it down on its place; None once the task is done
     pub d_st: Option<[f64; 3]>,
-    /// the current target's reach margin ([`crate::kinematics::reach_margin`]), m; None once
-    /// the task is done
-    pub reach_margin: Option<f64>,
     /// f_tou: force on the end effector, base axes, N (see [`grasp`])
     pub f_tou: [f64; 3],
     /// kinematic joint angles, rad
@@ -331,7 +328,6 @@ impl Simulator {
                 d: 0.0,
                 d_bo: None,
                 d_st: None,
-                reach_margin: None,
                 f_tou: [0.0; 3],
                 arm_joints: [0.0; 5],
                 gripper: 0.0,
@@ -446,6 +442,18 @@ impl Simulator {
         [x + c * bx - s * by, y + s * bx + c * by, m[2] + a[2]]
     }
 
+    /// The current target's reach margin ([`crate::kinematics::reach_margin`]) from where the
+    /// base stands, m; None once the task is done. Computed on demand (the driver asks at its
+    /// rate, not every physics step: the nearest-point search costs microseconds).
+    pub fn reach_margin(&self) -> Option<f64> {
+        let pose = self.base.pose;
+        let m = self.params.arm_mount;
+        self.target().map(|t| {
+            let b = rotate_into_base(pose[2], [t[0] - pose[0], t[1] - pose[1], 0.0]);
+            crate::kinematics::reach_margin(&self.youbot, [b[0] - m[0], b[1] - m[1], t[2] - m[2]])
+        })
+    }
+
     /// Where the fingertip should go for the current task step (world), if any step is left.
     fn target(&self) -> Option<[f64; 3]> {
         let step = self.world.task.get(self.stage)?;
@@ -483,11 +491,7 @@ impl Simulator {
             table.is_none_or(|k| !self.world.near_obstacle(k, [pose[0] + c * p[0] - s * p[1], pose[1] + s * p[0] + c * p[1]], 0.03))
         });
         let d_st = self.target().map(|t| rotate_into_base(pose[2], [t[0] - tip[0], t[1] - tip[1], t[2] - tip[2]]));
-        let m = self.params.arm_mount;
-        let reach_margin = self.target().map(|t| {
-            let b = rotate_into_base(pose[2], [t[0] - pose[0], t[1] - pose[1], 0.0]);
-            crate::kinematics::reach_margin(&self.youbot, [b[0] - m[0], b[1] - m[1], t[2] - m[2]])
-        });
+
         let to_target = self.target_xy().map(|t| {
             let local = rotate_into_base(pose[2], [t[0] - pose[0], t[1] - pose[1], 0.0]);
             point_box_distance([local[0], local[1]], self.base.half)
@@ -509,7 +513,6 @@ impl Simulator {
             d,
             d_bo,
             d_st,
-            reach_margin,
             f_tou: rotate_into_base(pose[2], [0.0, 0.0, f_z]),
             arm_joints: self.arm.joints,
             gripper: self.arm.gripper,

@@ -470,3 +470,24 @@ fn sim_params_parse_from_toml_with_defaults() {
     assert_eq!((p.latency_ms, p.seed, p.step_rate_hz), (50.0, 9, 200.0));
     assert!(toml::from_str::<SimParams>("latency = 5").is_err());
 }
+
+#[test]
+fn the_reach_margin_falls_as_the_base_approaches_and_agrees_with_the_ik() {
+    // On the bench world: drive towards the cube in steps; the margin falls as the base comes
+    // nearer, is positive exactly where the IK must clamp the target and ≤ 0 where it reaches it.
+    let mut s = Script::new(sim(BENCH));
+    let mut last = f64::INFINITY;
+    let mut seen_out = false;
+    let mut seen_in = false;
+    for x in [-0.6, -0.4, -0.2, 0.0, 0.1, 0.2, 0.3] {
+        s.drive_to([x, 0.0, 0.0]);
+        let m = s.sim.reach_margin().expect("a target");
+        let clamped = s.ik_to(s.target()).clamped;
+        assert!(m < last, "at x = {x}: margin {m} after {last}");
+        assert_eq!(m > 0.0, clamped, "at x = {x}: margin {m}, IK clamped {clamped}");
+        seen_out |= m > 0.0;
+        seen_in |= m <= 0.0;
+        last = m;
+    }
+    assert!(seen_out && seen_in, "the walk crossed the edge of the reachable set");
+}

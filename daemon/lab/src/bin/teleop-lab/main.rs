@@ -163,6 +163,20 @@ enum PlotCmd {
         #[arg(long)]
         case: Option<String>,
     },
+    /// ξ_v through the first approach for several cases side by side (lockstep, the configured
+    /// operator), like the paper's Fig. 12: `handover_xi_v.svg`, and each case's time in the
+    /// hand-over band.
+    Handover {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, value_parser = parse_case, value_delimiter = ',', default_value = "S2,S3")]
+        cases: Vec<Case>,
+        /// world file (default: the built-in default world)
+        #[arg(long)]
+        world: Option<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The stylus, |F_e| and ξ_v through the first approach of the simulated operator (lockstep).
     Approach {
         #[arg(long)]
@@ -386,6 +400,42 @@ fn plot(what: PlotCmd) -> i32 {
             };
             let case = case.or_else(|| teleop_core::record::comment_value(&text, "case").map(str::to_owned));
             teleop_lab::plot::plot_run(&rows, case.as_deref().unwrap_or("unknown"), &out)
+        }
+        PlotCmd::Handover { config, cases, world, out } => {
+            let text = match world.as_ref().map(std::fs::read_to_string).transpose() {
+                Ok(t) => t.unwrap_or_else(|| robot_proxy::sim::driver::DEFAULT_WORLD.to_string()),
+                Err(e) => {
+                    eprintln!("teleopd plot handover: {e}");
+                    return exit::CONFIG;
+                }
+            };
+            let w = match robot_proxy::sim::world::World::from_toml_str(&text) {
+                Ok(w) => w,
+                Err(e) => {
+                    eprintln!("teleopd plot handover: world: {}: {}", e.key, e.reason);
+                    return exit::CONFIG;
+                }
+            };
+            let mut series = Vec::new();
+            for case in cases {
+                let cfg = match load_case(&Common { config: config.clone(), prefix: None }, Some(case)) {
+                    Ok(c) => c,
+                    Err(c) => return c,
+                };
+                match teleop_lab::approach::record(&cfg, w.clone()) {
+                    Ok(a) => {
+                        let (pts, band) = teleop_lab::approach::xi_v_series(&a);
+                        println!("{}: {band:.1} s in the hand-over band (0.05 < ξ_v < 0.95) from 10 s before the approach to the grasp", case.name());
+                        series.push((case.name().to_string(), pts));
+                    }
+                    Err(e) => {
+                        eprintln!("teleopd plot handover: {}: {e}", case.name());
+                        return 1;
+                    }
+                }
+            }
+            let name = world.as_ref().and_then(|p| p.file_stem()).map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "default".into());
+            teleop_lab::plot::plot_handover(&series, &name, &out)
         }
         PlotCmd::Approach { config, case, world, out } => match load_case(&Common { config, prefix: None }, Some(case)) {
             Ok(cfg) => {
