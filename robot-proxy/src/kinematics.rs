@@ -372,13 +372,23 @@ pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
     }
     let g = Geom::new(p);
     let r = target[0].hypot(target[1]);
-    // joint 1 turns about −z: θ1 = atan2(−y, x)
+    // joint 1 turns about −z: θ1 = atan2(−y, x); the same point is also (−r, θ1 + π) in the
+    // rh-plane (the arm leaning back over its axis), and the nearer of the two counts
     let theta = (-target[1]).atan2(target[0]);
+    let a = margin_at(&g, r, theta, target[2]);
+    let b = margin_at(&g, -r, theta + std::f64::consts::PI, target[2]);
+    a.min(b)
+}
+
+/// [`reach_margin`] for one reading of the target: rh-plane radius `r` (may be negative) at
+/// joint-1 angle `theta`, height `h`.
+fn margin_at(g: &Geom, r: f64, theta: f64, h: f64) -> f64 {
+    let target = [r, 0.0, h];
     let (t_lo, t_hi) = g.lim[0];
     let (t_fit, t_ok) = fit_angle(theta, t_lo, t_hi);
     let theta_edge = if t_ok { (t_fit - t_lo).min(t_hi - t_fit) } else { -angle_gap(theta, t_fit) };
-    // arc length to joint 1's nearer limit: + inside, − outside
-    let theta_m = r * theta_edge.clamp(-std::f64::consts::PI, std::f64::consts::FRAC_PI_2).sin();
+    // the chord to joint 1's nearer limit (the point turned there): + inside, − outside
+    let theta_m = 2.0 * r.abs() * (0.5 * theta_edge.clamp(-std::f64::consts::PI, std::f64::consts::PI)).sin();
 
     let rh = [r, target[2]];
     let (x, z) = (rh[0] - g.o1[0], rh[1] - g.o1[1]);
@@ -389,12 +399,14 @@ pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
         fit_angle(phi, lo, hi).1
     };
     let rh_m = if inside_rh {
-        let (lo, hi) = g.phi_range(l);
-        let f = fit_angle(phi, lo, hi).0;
-        let side = l * (f - lo).min(hi - f).min(std::f64::consts::FRAC_PI_2).sin();
+        // the nearest edge: an arc, or a side curve (joint 2 at a limit) measured exactly
+        let side = [g.lim[1].0, g.lim[1].1]
+            .into_iter()
+            .flat_map(|bound| nearest_on_side(g, bound, rh).map(|l| dist(g.point(l, bound + g.shape(l).0), rh)))
+            .fold(f64::INFINITY, f64::min);
         -(g.l_max - l).min(l - g.l_min).min(side)
     } else {
-        let (ls, ps) = nearest_reachable(&g, rh, phi);
+        let (ls, ps) = nearest_reachable(g, rh, phi);
         dist(g.point(ls, ps), rh)
     };
     if inside_rh && t_ok {
@@ -427,45 +439,50 @@ fn nearest_reachable(g: &Geom, target: [f64; 2], phi: f64) -> (f64, f64) {
         consider(l, fit_angle(phi, lo, hi).0);
     }
     for bound in [g.lim[1].0, g.lim[1].1] {
-        let side = |l: f64| bound + g.shape(l).0;
-        let f = |l: f64| dist(g.point(l, side(l)), target);
-        // coarse scan, then golden-section refinement around the best sample
-        const N: usize = 32;
-        let step = (g.l_max - g.l_min) / N as f64;
-        let (mut bi, mut bd) = (0, f64::INFINITY);
-        for i in 0..=N {
-            let d = f(g.l_min + step * i as f64);
-            if d < bd {
-                (bi, bd) = (i, d);
-            }
+        for l in nearest_on_side(g, bound, target) {
+            consider(l, bound + g.shape(l).0);
         }
-        let mut a = g.l_min + step * bi.saturating_sub(1) as f64;
-        let mut b = (g.l_min + step * (bi + 1) as f64).min(g.l_max);
-        let inv_phi = (5.0_f64.sqrt() - 1.0) / 2.0;
-        let mut c = b - inv_phi * (b - a);
-        let mut d = a + inv_phi * (b - a);
-        let (mut fc, mut fd) = (f(c), f(d));
-        for _ in 0..48 {
-            if fc < fd {
-                b = d;
-                d = c;
-                fd = fc;
-                c = b - inv_phi * (b - a);
-                fc = f(c);
-            } else {
-                a = c;
-                c = d;
-                fc = fd;
-                d = a + inv_phi * (b - a);
-                fd = f(d);
-            }
-        }
-        let l = 0.5 * (a + b);
-        consider(l, side(l));
-        let l = g.l_min + step * bi as f64;
-        consider(l, side(l));
     }
     (best.1, best.2)
+}
+
+/// Candidate reaches l of the point nearest `target` on the side curve where joint 2 sits at
+/// `bound` (φ = bound + c(l)): a coarse scan, then golden-section refinement around the best
+/// sample; both the refined and the best sampled l.
+fn nearest_on_side(g: &Geom, bound: f64, target: [f64; 2]) -> [f64; 2] {
+    let side = |l: f64| bound + g.shape(l).0;
+    let f = |l: f64| dist(g.point(l, side(l)), target);
+    const N: usize = 32;
+    let step = (g.l_max - g.l_min) / N as f64;
+    let (mut bi, mut bd) = (0, f64::INFINITY);
+    for i in 0..=N {
+        let d = f(g.l_min + step * i as f64);
+        if d < bd {
+            (bi, bd) = (i, d);
+        }
+    }
+    let mut a = g.l_min + step * bi.saturating_sub(1) as f64;
+    let mut b = (g.l_min + step * (bi + 1) as f64).min(g.l_max);
+    let inv_phi = (5.0_f64.sqrt() - 1.0) / 2.0;
+    let mut c = b - inv_phi * (b - a);
+    let mut d = a + inv_phi * (b - a);
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..48 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - inv_phi * (b - a);
+            fc = f(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + inv_phi * (b - a);
+            fd = f(d);
+        }
+    }
+    [0.5 * (a + b), g.l_min + step * bi as f64]
 }
 
 #[cfg(test)]
@@ -731,13 +748,18 @@ mod tests {
             prop_assert!(m <= 1e-6, "reachable {rh:?} at θ1 {t1}: margin {m}");
             let step = 0.9 * (-m).max(0.0);
             let q = [rh[0] + step * dir.cos(), rh[1] + step * dir.sin()];
-            prop_assert!(!ik(&yb, [t1, q[0], q[1]]).clamped || step < 1e-9, "{q:?} within {step} of {rh:?} is out of reach");
+            // (a point is in reach by either reading: (r, θ1) or (−r, θ1 + π))
+            let reached = !ik(&yb, [t1, q[0], q[1]]).clamped || !ik(&yb, [t1 + std::f64::consts::PI, -q[0], q[1]]).clamped;
+            prop_assert!(reached || step < 1e-9, "{q:?} within {step} of {rh:?} is out of reach");
             // a point out of reach: the margin is its distance to the IK's nearest reachable point
             let far = [rh[0] + out * dir.cos(), rh[1] + out * dir.sin()];
             let s = ik(&yb, [t1, far[0], far[1]]);
-            if s.clamped && far[0] > 0.0 {
-                let near = fk(&yb, &s.joints);
-                let want = (far[0] - near[1]).hypot(far[1] - near[2]);
+            let other = ik(&yb, [t1 + std::f64::consts::PI, -far[0], far[1]]);
+            if s.clamped && other.clamped && far[0] > 0.0 {
+                // the nearer of the two readings' nearest reachable points
+                let a = fk(&yb, &s.joints);
+                let b = fk(&yb, &other.joints);
+                let want = (far[0] - a[1]).hypot(far[1] - a[2]).min((-far[0] - b[1]).hypot(far[1] - b[2]));
                 let got = reach_margin(&yb, arm(t1, far));
                 prop_assert!((got - want).abs() < 1e-3, "{far:?}: margin {got} vs distance {want}");
             }

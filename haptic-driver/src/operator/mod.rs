@@ -22,7 +22,9 @@
 //!   base to be at its stand-off (a judgement with its own bias and scatter). Automatic: it
 //!   keeps pushing while the system slows the base, and eases off when the base stalls short
 //!   of reach (a smaller push lets the base come closer: the one rule of Eq. 8 a trained user
-//!   learns).
+//!   learns). Reach-aware (case S3): it pushes in until the arm takes over, faces the goal and
+//!   reaches; the base no longer follows a pull-back, so it reaches without a floor under its
+//!   push.
 //! * **switch** (manual): stylus to neutral, wait for the base to stop, think (KLM M), press
 //!   (KLM K), and wait to see the mode change; a doubled press (the mode toggles back) is seen
 //!   and pressed again. Starting an action in the wrong mode (a forgotten switch) is noticed

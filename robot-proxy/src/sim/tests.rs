@@ -479,7 +479,7 @@ fn the_reach_margin_falls_as_the_base_approaches_and_agrees_with_the_ik() {
     let mut last = f64::INFINITY;
     let mut seen_out = false;
     let mut seen_in = false;
-    for x in [-0.6, -0.4, -0.2, 0.0, 0.1, 0.2, 0.3] {
+    for x in [-0.4, -0.2, 0.0, 0.2, 0.35, 0.45, 0.5] {
         s.drive_to([x, 0.0, 0.0]);
         let m = s.sim.reach_margin().expect("a target");
         let clamped = s.ik_to(s.target()).clamped;
