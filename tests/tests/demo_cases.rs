@@ -1,4 +1,4 @@
-//! `teleopd demo --case C1 .. C5`: each case runs the whole stack on the simulator and shuts
+//! `teleopd demo --case C1 .. C5, S3`: each case runs the whole stack on the simulator and shuts
 //! down cleanly, and its recording shows the case's switches at work (manual vs automatic ξ,
 //! force feedback on or off). One recording is plotted.
 
@@ -12,7 +12,7 @@ fn every_case_runs_in_the_demo_and_stops_cleanly() {
     let dir = std::env::temp_dir().join(format!("teleop-demo-cases-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    for case in ["C1", "C2", "C3", "C4", "C5"] {
+    for case in ["C1", "C2", "C3", "C4", "C5", "S3"] {
         let summary = dir.join(format!("{case}.json"));
         let record = dir.join(format!("{case}.csv"));
         let s = run_demo(case, 3, &summary, &["--record".as_ref(), record.as_os_str()]);
@@ -29,12 +29,15 @@ fn every_case_runs_in_the_demo_and_stops_cleanly() {
         let live: Vec<_> = rows.iter().filter(|r| r.status == MapperStatus::Running as u32).collect();
         assert!(live.len() > 500, "{case}: {} running rows of {}", live.len(), rows.len());
         let manual = matches!(case, "C1" | "C3");
-        let force = matches!(case, "C3" | "C4" | "C5");
+        let force = matches!(case, "C3" | "C4" | "C5" | "S3");
         for r in &live {
             if manual {
                 // the simulated hand presses no button: navigation, ξ exactly 0/1
                 assert_eq!(r.mode, Mode::Navigation as u32, "{case}");
                 assert_eq!(r.xi, [1.0, 1.0, 0.0, 0.0, 0.0], "{case}");
+            } else if case == "S3" {
+                // the simulator always knows the task's target: the reach-aware law runs
+                assert_eq!(r.mode, Mode::ReachAware as u32, "{case}");
             } else {
                 assert_eq!(r.mode, Mode::Blended as u32, "{case}");
             }

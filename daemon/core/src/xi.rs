@@ -692,7 +692,9 @@ mod tests {
                 ("x", f(d, x - h, y, m), f(d, x + h, y, m), f(d, x, y, m)),
             ] {
                 let (left, right) = ((c0 - l) / h, (r - c0) / h);
-                prop_assert!((left - right).abs() < 1e-3 * (1.0 + left.abs()), "∂ξ_v/∂{name}: {left} vs {right}");
+                // one-sided quotients differ by ~h·ξ'' (ξ'' ≤ ~6/band² · 1 ≈ 2400 /m² here); a kink
+                // would differ by the slope itself (up to ~1/band = 20 /m)
+                prop_assert!((left - right).abs() < 5e-3 * (1.0 + left.abs()), "∂ξ_v/∂{name}: {left} vs {right}");
             }
             let g = reach_aware_gradient(&c, &ra, d, x, y, Some(m));
             let num = (f(d, x + h, y, m) - f(d, x - h, y, m)) / (2.0 * h);

@@ -35,10 +35,12 @@ struct World {
     d_bo: [f64; 2],
     d_st: [f64; 3],
     f_tou: [f64; 3],
+    /// the target's reach margin, if the robot side knows a target (case S3's input)
+    margin: Option<f64>,
 }
 
 const HAND: Hand = Hand { p_m: [0.03, 0.02, 0.0], q_m: [0.3, 0.15, 0.05], buttons: 0 };
-const FAR: World = World { d: 2.0, d_bo: [2.0, 0.0], d_st: [1.0, 0.0, 0.0], f_tou: [0.0; 3] };
+const FAR: World = World { d: 2.0, d_bo: [2.0, 0.0], d_st: [1.0, 0.0, 0.0], f_tou: [0.0; 3], margin: None };
 
 struct Sim {
     core: Mapper,
@@ -80,10 +82,12 @@ impl Sim {
                 let f = RobotFeedback {
                     seq: self.seq_f,
                     stamp_ns: self.now,
+                    status: if w.margin.is_some() { shm_types::driver_status::REACH_KNOWN } else { 0 },
                     d: w.d,
                     d_bo: w.d_bo,
                     d_st: w.d_st,
                     f_tou: w.f_tou,
+                    reach_margin: w.margin.unwrap_or(0.0),
                     ..Default::default()
                 };
                 self.core.on_feedback(&f, self.now);
@@ -196,6 +200,32 @@ fn manual_cases_toggle_on_a_first_button_press_edge() {
 }
 
 #[test]
+fn s3_takes_xi_from_the_reach_margin_and_says_when_it_has_none() {
+    let stack = stack(Case::S3);
+    let (sw, ra) = (&stack.mapping.switching, &stack.mapping.reach_aware);
+    let mut sim = Sim::new(&stack);
+    sim.settle(HAND, FAR);
+    for d in [0.1, 0.25, 0.35, 2.0] {
+        for p in [[0.04, 0.0, 0.0], [-0.03, 0.03, 0.01]] {
+            let hand = Hand { p_m: p, ..HAND };
+            let (xn, yn) = xi::normalise(sw, p[0], p[1]);
+            for margin in [Some(0.2), Some(0.0), Some(-0.02), Some(-0.1), None] {
+                let out = sim.run(11, Some(hand), Some(World { d, margin, ..FAR })).pop().unwrap();
+                let want = xi::reach_aware_xi(sw, ra, d, xn, yn, margin);
+                assert_eq!(out.command.xi, want, "d {d} p {p:?} margin {margin:?}");
+                assert_eq!(out.force.xi, want);
+                // with a target the mode says reach-aware; without one S3 switched as S2 did
+                let mode = if margin.is_some() { Mode::ReachAware } else { Mode::Blended };
+                assert_eq!(out.command.mode, mode as u32, "margin {margin:?}");
+                if margin.is_none() {
+                    assert_eq!(want, xi::xi(sw, d, xn, yn));
+                }
+            }
+        }
+    }
+}
+
+#[test]
 fn automatic_cases_follow_eqs_8_and_9_and_ignore_the_first_button() {
     for case in [Case::S2, Case::C2, Case::C4, Case::C5] {
         let stack = stack(case);
@@ -272,7 +302,7 @@ fn constant_scale_and_asymmetric_mappings_use_their_gains() {
 fn force_feedback_is_on_or_off_with_the_case() {
     // obstacle 0.5 m ahead: f_rep = −3/(9·0.25 + 1) = −0.923077 N along x (corrected Eq. 14);
     // target 0.1 m ahead: f_att = 2·tanh(10·0.1) = 1.523188 N along x (Eq. 15), plus f_tou
-    let w = World { d: 2.0, d_bo: [0.5, 0.0], d_st: [0.1, 0.0, 0.0], f_tou: [0.0, 0.0, -0.5] };
+    let w = World { d: 2.0, d_bo: [0.5, 0.0], d_st: [0.1, 0.0, 0.0], f_tou: [0.0, 0.0, -0.5], margin: None };
     let f_rep = -3.0 / 3.25;
     let f_att = 2.0 * 1.0f64.tanh();
     for case in [Case::C1, Case::C2, Case::S1] {
@@ -347,7 +377,7 @@ fn the_second_button_toggles_the_gripper_in_every_case() {
 }
 
 /// A stylus position that drives the base and moves the arm at once (d between d1 and d2).
-const MIDWAY: World = World { d: 0.25, d_bo: [0.25, 0.0], d_st: [0.1, 0.05, 0.0], f_tou: [0.0; 3] };
+const MIDWAY: World = World { d: 0.25, d_bo: [0.25, 0.0], d_st: [0.1, 0.05, 0.0], f_tou: [0.0; 3], margin: None };
 const BUSY: Hand = Hand { p_m: [0.02, 0.06, 0.0], q_m: [0.5, 0.2, 0.08], buttons: 0 };
 
 #[test]
@@ -622,7 +652,7 @@ fn arb_world() -> impl Strategy<Value = Option<World>> {
     prop::option::weighted(
         0.9,
         (0.0..5.0f64, prop::array::uniform2(-3.0..3.0f64), prop::array::uniform3(-1.0..1.0f64), prop::array::uniform3(-20.0..20.0f64))
-            .prop_map(|(d, d_bo, d_st, f_tou)| World { d, d_bo, d_st, f_tou }),
+            .prop_map(|(d, d_bo, d_st, f_tou)| World { d, d_bo, d_st, f_tou, margin: None }),
     )
 }
 
