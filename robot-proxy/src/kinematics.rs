@@ -277,6 +277,19 @@ impl Geom {
         (self.lim[1].0 + c, self.lim[1].1 + c)
     }
 
+    /// A point of the rh-plane about O1: its reach l, direction φ (from the vertical towards
+    /// +r), and whether the IK reaches it.
+    fn locate(&self, rh: [f64; 2]) -> (f64, f64, bool) {
+        let (x, z) = (rh[0] - self.o1[0], rh[1] - self.o1[1]);
+        let l = x.hypot(z);
+        let phi = if l > 0.0 { x.atan2(z) } else { 0.0 };
+        let inside = l >= self.l_min && l <= self.l_max && {
+            let (lo, hi) = self.phi_range(l);
+            fit_angle(phi, lo, hi).1
+        };
+        (l, phi, inside)
+    }
+
     fn point(&self, l: f64, phi: f64) -> [f64; 2] {
         [self.o1[0] + l * phi.sin(), self.o1[1] + l * phi.cos()]
     }
@@ -332,14 +345,7 @@ pub fn ik(p: &YouBotParams, q: [f64; 3]) -> IkSolution {
             clamped = true;
         }
     }
-    let (x, z) = (target[0] - g.o1[0], target[1] - g.o1[1]);
-    let l = x.hypot(z);
-    let phi = if l > 0.0 { x.atan2(z) } else { 0.0 };
-
-    let inside = l >= g.l_min && l <= g.l_max && {
-        let (lo, hi) = g.phi_range(l);
-        fit_angle(phi, lo, hi).1
-    };
+    let (l, phi, inside) = g.locate(target);
     let (l_star, phi_star) = if inside {
         let (lo, hi) = g.phi_range(l);
         (l, fit_angle(phi, lo, hi).0)
@@ -383,21 +389,15 @@ pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
 /// [`reach_margin`] for one reading of the target: rh-plane radius `r` (may be negative) at
 /// joint-1 angle `theta`, height `h`.
 fn margin_at(g: &Geom, r: f64, theta: f64, h: f64) -> f64 {
-    let target = [r, 0.0, h];
+
     let (t_lo, t_hi) = g.lim[0];
     let (t_fit, t_ok) = fit_angle(theta, t_lo, t_hi);
     let theta_edge = if t_ok { (t_fit - t_lo).min(t_hi - t_fit) } else { -angle_gap(theta, t_fit) };
     // the chord to joint 1's nearer limit (the point turned there): + inside, − outside
     let theta_m = 2.0 * r.abs() * (0.5 * theta_edge.clamp(-std::f64::consts::PI, std::f64::consts::PI)).sin();
 
-    let rh = [r, target[2]];
-    let (x, z) = (rh[0] - g.o1[0], rh[1] - g.o1[1]);
-    let l = x.hypot(z);
-    let phi = if l > 0.0 { x.atan2(z) } else { 0.0 };
-    let inside_rh = l >= g.l_min && l <= g.l_max && {
-        let (lo, hi) = g.phi_range(l);
-        fit_angle(phi, lo, hi).1
-    };
+    let rh = [r, h];
+    let (l, phi, inside_rh) = g.locate(rh);
     let rh_m = if inside_rh {
         // the nearest edge: an arc, or a side curve (joint 2 at a limit) measured exactly
         let side = [g.lim[1].0, g.lim[1].1]

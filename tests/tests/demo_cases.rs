@@ -65,6 +65,6 @@ fn every_case_runs_in_the_demo_and_stops_cleanly() {
     assert!(std::fs::read_to_string(figs.join("run_eta.svg")).unwrap().contains("case mine"));
     let out = Command::new(bin("teleopd")).args(["demo", "--case", "C9", "--seconds", "1"]).output().unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("expected one of S1, S2, C1"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected one of S1, S2, S3, C1"));
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -100,7 +100,7 @@ fn every_csv_error_names_line_and_column() {
         ("participant", "P\"", "line 4, column `participant`: the participant id `P\\\"` must not contain a comma, a quote or a control character"),
         ("trial", "0", "line 4, column `trial`: `0` is not a trial index (a whole number from 1)"),
         ("trial", "x", "line 4, column `trial`: `x` is not a trial index (a whole number from 1)"),
-        ("case", "C9", "line 4, column `case`: unknown case `C9`: expected one of S1, S2, C1, C2, C3, C4, C5"),
+        ("case", "C9", "line 4, column `case`: unknown case `C9`: expected one of S1, S2, S3, C1, C2, C3, C4, C5"),
         ("world", "", "line 4, column `world`: the world must not be empty"),
         ("t_task_s", "abc", "line 4, column `t_task_s`: `abc` is not a number"),
         ("t_task_s", "-2", "line 4, column `t_task_s`: a successful trial needs a finite task time ≥ 0 (got -2)"),
