@@ -1,9 +1,10 @@
 //! `teleopd run`: the mapping process. Wakes on every stylus sample (WaitSet, with the stylus
 //! deadline as watchdog so a silent stylus is noticed without a sample), computes with the
 //! newest robot feedback, answers with a force command (naming the stylus sample it answers,
-//! and notifying the haptic tick that may be waiting for it) and then a robot command. Per tick the loop neither logs nor allocates: it hands a `Row` and the
-//! rare status change to the recorder thread (`recorder.rs`) without waking it (it drains its
-//! queues every 10 ms), which writes and logs.
+//! and notifying the haptic tick that may be waiting for it) and then a robot command. Per tick
+//! the loop neither logs nor allocates: it hands a `Row` and the rare status change to the
+//! recorder thread (`recorder.rs`) without waking it (it drains its queues every 10 ms), which
+//! writes and logs.
 
 use crate::recorder::{self, Event, RecorderTx, Tick};
 use anyhow::Result;

@@ -368,10 +368,10 @@ pub fn ik(p: &YouBotParams, q: [f64; 3]) -> IkSolution {
 /// outside it (how far the base must still bring the arm), ≤ 0 inside (how far inside its
 /// nearest edge). `target` is in the arm frame ([`ee_in_arm_frame`]'s). The set is the IK's:
 /// the rh-plane region of [`ik`] (reach l between l_min and l_max about O1, joint 2 within its
-/// limits) swept through joint 1's range. Outside: the exact distance in the rh-plane to the
-/// nearest reachable point, combined with the arc to joint 1's nearer limit; inside: the nearest
-/// edge, the side edges (joint 2 at a limit) measured along the arc about O1. NaN for a
-/// non-finite target.
+/// limits) swept through joint 1's range; a point counts in either of its readings, (r, θ1) and
+/// (−r, θ1 + π). Outside: the distance in the rh-plane to the nearest reachable point, combined
+/// with the chord to joint 1's nearer limit; inside: the distance to the nearest edge (an arc,
+/// a side curve with joint 2 at a limit, or joint 1's limit). NaN for a non-finite target.
 pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
     if !target.iter().all(|v| v.is_finite()) {
         return f64::NAN;
@@ -389,7 +389,6 @@ pub fn reach_margin(p: &YouBotParams, target: [f64; 3]) -> f64 {
 /// [`reach_margin`] for one reading of the target: rh-plane radius `r` (may be negative) at
 /// joint-1 angle `theta`, height `h`.
 fn margin_at(g: &Geom, r: f64, theta: f64, h: f64) -> f64 {
-
     let (t_lo, t_hi) = g.lim[0];
     let (t_fit, t_ok) = fit_angle(theta, t_lo, t_hi);
     let theta_edge = if t_ok { (t_fit - t_lo).min(t_hi - t_fit) } else { -angle_gap(theta, t_fit) };

@@ -27,6 +27,14 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
+/// A fresh scratch directory for the test run under `prefix` (its files, logs, stats).
+pub fn scratch_dir(prefix: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    dir
+}
+
 /// A service prefix no other test (or concurrent test run) uses.
 pub fn unique_prefix(tag: &str) -> String {
     use std::sync::atomic::{AtomicU32, Ordering};
@@ -116,8 +124,7 @@ impl Stack {
     }
 
     pub fn start_with(prefix: &str, a: &StackArgs) -> Stack {
-        let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch_dir(prefix);
         let mut stack = Stack { prefix: prefix.into(), procs: Vec::new(), dir };
         for name in ["robot-proxy", "teleopd", "haptic-driver"] {
             stack.spawn(name, a);

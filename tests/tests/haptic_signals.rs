@@ -11,8 +11,7 @@ use teleop_tests::{unique_prefix, wait_for, Proc};
 fn signals_cost_the_haptic_loop_no_ticks() {
     const SECONDS: f64 = 1.5;
     let prefix = unique_prefix("hsig");
-    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = teleop_tests::scratch_dir(&prefix);
     let stats = dir.join("haptic.json");
     let ipc = Ipc::open(&prefix, "haptic-signals-test").unwrap();
     let mut stylus = Inbox::<StylusState>::new(ipc.subscriber(&ipc.names.stylus()).unwrap());

@@ -271,9 +271,7 @@ fn flight_files(dir: &Path, prefix: &str, reason: &str) -> Vec<PathBuf> {
 #[test]
 fn supervision_rejection_recording_and_flight_recorder_end_to_end() {
     let prefix = unique_prefix("sup");
-    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = teleop_tests::scratch_dir(&prefix);
     let (stats, record, log, flight) = (dir.join("teleopd.json"), dir.join("run.csv"), dir.join("teleopd.log"), dir.join("flight"));
     let child = Command::new(bin("teleopd"))
         .args(["run", "--prefix", &prefix, "--stats-json", stats.to_str().unwrap(), "--record", record.to_str().unwrap()])

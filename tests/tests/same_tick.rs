@@ -12,7 +12,7 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use teleop_tests::{unique_prefix, wait_for, Proc};
+use teleop_tests::{scratch_dir, unique_prefix, wait_for, Proc};
 
 fn stats(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -54,8 +54,7 @@ fn late_peer(prefix: &str, delay: Duration, stop: Arc<AtomicBool>) -> std::threa
 #[test]
 fn an_answer_after_the_budget_is_a_miss_and_the_tick_renders_the_newest_force() {
     let prefix = unique_prefix("stlate");
-    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir(&prefix);
     let path = dir.join("haptic.json");
     let stop = Arc::new(AtomicBool::new(false));
     let peer = late_peer(&prefix, Duration::from_millis(2), stop.clone());
@@ -88,8 +87,7 @@ fn an_answer_after_the_budget_is_a_miss_and_the_tick_renders_the_newest_force() 
 #[test]
 fn a_live_teleopd_is_answered_in_its_own_tick_and_a_dead_one_costs_nothing_once_stale() {
     let prefix = unique_prefix("stlive");
-    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir(&prefix);
     let (path, record) = (dir.join("haptic.json"), dir.join("ticks.csv"));
     let ipc = Ipc::open(&prefix, "same-tick-test").unwrap();
     let mut hstats = Inbox::<HapticStats>::new(ipc.subscriber(&ipc.names.haptic_stats()).unwrap());
@@ -142,8 +140,7 @@ fn a_live_teleopd_is_answered_in_its_own_tick_and_a_dead_one_costs_nothing_once_
 #[test]
 fn a_zero_budget_never_waits() {
     let prefix = unique_prefix("stoff");
-    let dir = std::env::temp_dir().join(format!("teleop-test-{prefix}"));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir(&prefix);
     let path = dir.join("haptic.json");
     let mut teleopd = Proc::start("teleopd", &["run", "--prefix", &prefix]);
     let mut hd = Proc::start(

@@ -367,7 +367,7 @@ pub fn reach_aware_gradient(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64,
     }
 }
 
-/// ∂ξ_v/∂m of [`reach_aware_xi`] at ỹ = 0 (for tests and the evaluator).
+/// ∂ξ_v/∂m of [`reach_aware_xi`] at ỹ = 0, analytically (the tests hold the law to it).
 pub fn reach_aware_dxi_v_dm(sw: &SwitchingConfig, ra: &ReachAwareConfig, d: f64, x: f64, m: f64) -> f64 {
     let (_, _, keep_m) = base_authority(ra, m, x);
     xi(&ra.stop(sw), d, x, 0.0).xi_v * keep_m

@@ -29,3 +29,34 @@ fn the_stylus_stays_calm_under_the_guidance_force() {
         assert!(held < 1.5, "{}: {held:.3} mm under force ({free:.3} mm driving)", case.name());
     }
 }
+
+/// Through the first approach (the default operator, the default world), S3's ξ_v stays with
+/// the base until the object is in reach and then hands over within seconds; S2's hovers in the
+/// band while the base creeps in (docs/TASK.md measures 2.0 s against 26.1 s). The figure of
+/// both is written.
+#[test]
+fn s3_spends_a_fraction_of_s2s_time_in_the_hand_over_band() {
+    let world = World::from_toml_str(robot_proxy::sim::driver::DEFAULT_WORLD).unwrap();
+    let mut series = Vec::new();
+    let mut band = Vec::new();
+    for case in [Case::S2, Case::S3] {
+        let mut s = StackConfig::default();
+        s.mapping.case = case.config();
+        let a = record(&s, world.clone()).unwrap();
+        let (pts, b) = teleop_lab::approach::xi_v_series(&a);
+        // driving first: ξ_v at 1 in the series' first seconds
+        assert!(pts.iter().take_while(|p| p.0 < 5.0).all(|p| p.1 > 0.95), "{}: {:?}", case.name(), &pts[..5]);
+        band.push(b);
+        series.push((case.name().to_string(), pts));
+    }
+    eprintln!("hand-over band: S2 {:.1} s, S3 {:.1} s", band[0], band[1]);
+    assert!(band[1] < 5.0 && band[1] * 4.0 < band[0], "S2 {:.1} s, S3 {:.1} s", band[0], band[1]);
+    let dir = std::env::temp_dir().join(format!("teleop-handover-{}", std::process::id()));
+    let files = teleop_lab::plot::plot_handover(&series, "default", &dir).unwrap();
+    let svg = std::fs::read_to_string(&files[0]).unwrap();
+    // both labelled, each drawn in its own colour (curve and legend swatch)
+    assert!(svg.contains("ξ_v, S2") && svg.contains("ξ_v, S3"), "{}", files[0].display());
+    let coloured = svg.lines().filter(|l| l.contains("<polyline") && !l.contains("stroke=\"#000000\"")).count();
+    assert!(coloured >= 2, "{coloured} coloured curves in {}", files[0].display());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -154,10 +154,8 @@ impl Operator {
                 self.stroke_err = f64::INFINITY;
                 self.no_progress = 0;
                 self.clipped = 0;
-                // automatic: pulling back hands the motion to the base; a trained operator
-                // pulls back only a little, and learns where the base takes over
-                // automatic: pulling back hands the motion to the base; a trained operator pulls
-                // back only a little from where the arm took over, and learns where the base does
+                // Eq. 8: pulling back hands the motion to the base; a trained operator pulls back
+                // only a little from where the arm took over, and learns where the base does
                 self.x_floor = if self.xi_follows_stylus() { self.hand.x - 0.008 } else { f64::NEG_INFINITY };
                 self.x_learnt = f64::NEG_INFINITY;
                 self.y_limit = f64::INFINITY;

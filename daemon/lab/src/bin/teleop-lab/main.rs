@@ -240,6 +240,15 @@ fn demo_feasible(cfg: &StackConfig, world: Option<&Path>) -> Result<(), String> 
     }
 }
 
+/// The world a lockstep plot runs on: the `--world` file, else the built-in default.
+fn plot_world(world: Option<&Path>) -> Result<robot_proxy::sim::world::World, String> {
+    let text = match world {
+        Some(p) => std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?,
+        None => robot_proxy::sim::driver::DEFAULT_WORLD.to_string(),
+    };
+    robot_proxy::sim::world::World::from_toml_str(&text).map_err(|e| format!("world: {}: {}", e.key, e.reason))
+}
+
 fn load(common: &Common) -> Result<StackConfig, i32> {
     match StackConfig::load(common.config.as_deref(), common.prefix.as_deref()) {
         Ok(c) => Ok(c),
@@ -402,17 +411,10 @@ fn plot(what: PlotCmd) -> i32 {
             teleop_lab::plot::plot_run(&rows, case.as_deref().unwrap_or("unknown"), &out)
         }
         PlotCmd::Handover { config, cases, world, out } => {
-            let text = match world.as_ref().map(std::fs::read_to_string).transpose() {
-                Ok(t) => t.unwrap_or_else(|| robot_proxy::sim::driver::DEFAULT_WORLD.to_string()),
-                Err(e) => {
-                    eprintln!("teleopd plot handover: {e}");
-                    return exit::CONFIG;
-                }
-            };
-            let w = match robot_proxy::sim::world::World::from_toml_str(&text) {
+            let w = match plot_world(world.as_deref()) {
                 Ok(w) => w,
                 Err(e) => {
-                    eprintln!("teleopd plot handover: world: {}: {}", e.key, e.reason);
+                    eprintln!("teleopd plot handover: {e}");
                     return exit::CONFIG;
                 }
             };
@@ -438,22 +440,16 @@ fn plot(what: PlotCmd) -> i32 {
             teleop_lab::plot::plot_handover(&series, &name, &out)
         }
         PlotCmd::Approach { config, case, world, out } => match load_case(&Common { config, prefix: None }, Some(case)) {
-            Ok(cfg) => {
-                let text = match world.as_ref().map(std::fs::read_to_string).transpose() {
-                    Ok(t) => t.unwrap_or_else(|| robot_proxy::sim::driver::DEFAULT_WORLD.to_string()),
-                    Err(e) => {
-                        eprintln!("teleopd plot approach: {e}");
-                        return exit::CONFIG;
-                    }
-                };
-                match robot_proxy::sim::world::World::from_toml_str(&text) {
-                    Ok(w) => teleop_lab::approach::record(&cfg, w).and_then(|a| {
-                        println!("grip offset 2–30 Hz RMS: {:.3} mm under force > 0.5 N, {:.3} mm driving", teleop_lab::approach::band_rms(&a.ticks, |k| k.force_n > 0.5), teleop_lab::approach::band_rms(&a.free, |_| true));
-                        teleop_lab::plot::plot_approach(&a.ticks, case.name(), &out)
-                    }),
-                    Err(e) => Err(format!("world: {}: {}", e.key, e.reason)),
+            Ok(cfg) => match plot_world(world.as_deref()) {
+                Ok(w) => teleop_lab::approach::record(&cfg, w).and_then(|a| {
+                    println!("grip offset 2–30 Hz RMS: {:.3} mm under force > 0.5 N, {:.3} mm driving", teleop_lab::approach::band_rms(&a.ticks, |k| k.force_n > 0.5), teleop_lab::approach::band_rms(&a.free, |_| true));
+                    teleop_lab::plot::plot_approach(&a.ticks, case.name(), &out)
+                }),
+                Err(e) => {
+                    eprintln!("teleopd plot approach: {e}");
+                    return exit::CONFIG;
                 }
-            }
+            },
             Err(c) => return c,
         },
     };
