@@ -41,6 +41,11 @@ pub trait StylusSource {
     fn report(&self) -> Option<serde_json::Value> {
         None
     }
+    /// The hand has put the stylus down (the simulated operator gave up): the device's loop
+    /// ends, its last sample says `Stopping`, and teleopd halts the robot.
+    fn finished(&self) -> bool {
+        false
+    }
 }
 
 /// Keyframes sampled by linear interpolation of the joints; buttons of the last row at or

@@ -21,11 +21,17 @@ fn main() {
     if std::env::var("KV").is_ok() { s.mapping.constant_scale.base_gain = 1.5; }
     let world = World::from_toml_str(&world).unwrap();
     let mut k = 0u64;
+    let (yb, mount) = (s.robot.youbot.clone(), s.robot.sim.arm_mount);
     let r = run_task_with(&s, world, secs, |t| {
         k += 1;
         if k % 250 == 0 {
             let p = t.stylus.p_m;
             let tr = &t.truth;
+            // the target's reach margin from the pose the truth shows (as the simulator computes it)
+            let (sy, cy) = tr.pose[2].sin_cos();
+            let (dx, dy) = (tr.target[0] - tr.pose[0], tr.target[1] - tr.pose[1]);
+            let b = [cy * dx + sy * dy - mount[0], -sy * dx + cy * dy - mount[1], tr.target[2] - mount[2]];
+            print!("margin {:+.3} ", robot_proxy::kinematics::reach_margin(&yb, b));
             println!("{:6.2} {:>16} pose({:5.2},{:5.2},{:5.2}) p_m({:+.3},{:+.3},{:+.3}) xi_v {:.2} d {:.3} clr {:.3} st {} fl {} m {} ee({:.2},{:.2},{:.2}) tg({:.2},{:.2},{:.2})",
                 t.t, format!("{:?}", t.phase), tr.pose[0], tr.pose[1], tr.pose[2], p[0], p[1], p[2], t.xi.xi_v, t.d, tr.clearance, tr.stage, tr.flags, tr.command_mode, tr.ee[0], tr.ee[1], tr.ee[2], tr.target[0], tr.target[1], tr.target[2]);
             let m = t.mind;

@@ -223,6 +223,32 @@ pub fn paired_ratio(a: &[&RunResult], b: &[&RunResult]) -> Option<(f64, f64, f64
     Some((m.exp(), (m - h).exp(), (m + h).exp(), logs.len()))
 }
 
+/// The completed runs' task times in `runs`.
+pub fn completed_times(runs: &[&RunResult]) -> Vec<f64> {
+    runs.iter().filter(|r| r.summary.completed).map(|r| r.summary.t_task_s).collect()
+}
+
+/// Mean of `b` minus mean of `a` with its 95 % half-width by Welch's t (unequal variances,
+/// Welch–Satterthwaite degrees of freedom, rounded down); None below two values in either.
+pub fn welch_difference(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let mv = |x: &[f64]| {
+        let n = x.len() as f64;
+        let m = x.iter().sum::<f64>() / n;
+        (m, x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0), n)
+    };
+    let ((ma, va, na), (mb, vb, nb)) = (mv(a), mv(b));
+    let (sa, sb) = (va / na, vb / nb);
+    let se2 = sa + sb;
+    if se2 == 0.0 {
+        return Some((mb - ma, 0.0));
+    }
+    let df = se2 * se2 / (sa * sa / (na - 1.0) + sb * sb / (nb - 1.0));
+    Some((mb - ma, t975(df.floor().max(1.0) as usize) * se2.sqrt()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -230,7 +256,7 @@ mod tests {
     fn run(op: u64, k: u64, t: f64) -> RunResult {
         RunResult {
             spec: RunSpec { condition: 0, operator: op, repeat: k },
-            summary: TaskSummary { completed: t.is_finite(), t_task_s: t, mode_switches: 3, collisions: 0, min_obstacle_distance_m: 0.1, peak_force_n: 1.0, handover_s: 0.0 },
+            summary: TaskSummary { completed: t.is_finite(), t_task_s: t, mode_switches: 3, collisions: 0, min_obstacle_distance_m: 0.1, peak_force_n: 1.0, handover_s: 0.0, phase_s: [0.0; 4] },
             slips: Slips::default(),
             presses: [3, 2],
             gave_up: None,
@@ -267,6 +293,26 @@ mod tests {
         let (r, lo, hi, n) = paired_ratio(&a.iter().collect::<Vec<_>>(), &b.iter().collect::<Vec<_>>()).unwrap();
         assert_eq!(n, 3);
         assert!((r - 0.8).abs() < 1e-12 && (lo - 0.8).abs() < 1e-9 && (hi - 0.8).abs() < 1e-9, "{r} {lo} {hi}");
+    }
+
+    #[test]
+    fn welch_matches_a_worked_example() {
+        // equal sizes and variances: df = 2n - 2, half-width t * sqrt(2 s^2 / n)
+        let a = [1.0, 2.0, 3.0, 4.0];
+        let b = [3.0, 4.0, 5.0, 6.0];
+        let (d, h) = welch_difference(&a, &b).unwrap();
+        assert_eq!(d, 2.0);
+        let s2 = 5.0 / 3.0;
+        assert!((h - t975(6) * (2.0 * s2 / 4.0f64).sqrt()).abs() < 1e-12, "{h}");
+        // unequal variances: Welch-Satterthwaite df = 2.05, rounded down to 2
+        let c = [10.0, 20.0, 30.0];
+        let (d, h) = welch_difference(&a, &c).unwrap();
+        assert_eq!(d, 17.5);
+        let se2: f64 = (5.0 / 3.0) / 4.0 + 100.0 / 3.0;
+        let df = se2 * se2 / ((5.0f64 / 12.0).powi(2) / 3.0 + (100.0f64 / 3.0).powi(2) / 2.0);
+        assert_eq!(df.floor(), 2.0);
+        assert!((h - t975(2) * se2.sqrt()).abs() < 1e-12, "{h}");
+        assert_eq!(welch_difference(&[1.0], &b), None);
     }
 
     #[test]

@@ -40,7 +40,6 @@ struct Watching {
     op: Operator,
     truth: Rc<Cell<Option<(f64, SimTruth)>>>,
     planner: Planner,
-    gave_up: Rc<Cell<bool>>,
     phase: Rc<Cell<(Phase, Mind)>>,
 }
 
@@ -54,13 +53,17 @@ impl StylusSource for Watching {
         if let Some(req) = self.op.take_request() {
             let plan = self.planner.plan(&req);
             self.op.accept(&plan);
-            self.gave_up.set(self.op.phase() == Phase::GaveUp);
         }
         out
     }
 
     fn feel(&mut self, f: [f64; 3]) {
         self.op.feel(f)
+    }
+
+    /// A plan that failed or a leg re-planned too often: the operator stops, and so does the run.
+    fn finished(&self) -> bool {
+        self.op.finished()
     }
 }
 
@@ -107,13 +110,12 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
     let h = &stack.haptic;
     let op = Operator::new(stack.operator(), h.omni.clone(), crate::operator_switching(stack.mapping.case.switching));
     let truth = Rc::new(Cell::new(None));
-    let gave_up = Rc::new(Cell::new(false));
     let phase = Rc::new(Cell::new((Phase::Waiting, Mind::default())));
     let tick_ns = h.period_ns();
     let t0_ns: u64 = 1_000_000_000;
     // the first tick is due one period after the clock's start: at t0
     let clock = SimClock { now_ns: t0_ns - tick_ns };
-    let mut device = MockDevice::with_clock(Watching { op, truth: truth.clone(), planner: Planner::new(&room), gave_up: gave_up.clone(), phase: phase.clone() }, h.nominal_max_force_n, tick_ns, clock);
+    let mut device = MockDevice::with_clock(Watching { op, truth: truth.clone(), planner: Planner::new(&room), phase: phase.clone() }, h.nominal_max_force_n, tick_ns, clock);
     let mut pipe = Pipeline::new(h, h.nominal_max_force_n);
 
     let robot_every = (r.period_ns() / tick_ns).max(1);
@@ -127,7 +129,7 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
     device
         .control(&mut |t| {
             let reading = match &t.reading {
-                _ if n >= ticks || monitor.completed() || gave_up.get() => return stop,
+                _ if n >= ticks || monitor.completed() => return stop,
                 Ok(r) => *r,
                 Err(e) => {
                     failure = Some(e.to_string());

@@ -23,6 +23,9 @@ pub struct TaskSummary {
     /// time the running mapper spent in the hand-over band, 0.05 < ξ_v < 0.95 (neither the
     /// base's nor the arm's alone), s; 0 in the manual cases
     pub handover_s: f64,
+    /// time spent in each phase before completion (to the work table, grasp, to the place,
+    /// release; [`Phase`]), s: where a run's time went (0 in records written before it was kept)
+    pub phase_s: [f64; 4],
 }
 
 impl TaskSummary {
@@ -36,6 +39,7 @@ impl TaskSummary {
             "min_obstacle_distance_m": num(self.min_obstacle_distance_m),
             "peak_force_n": self.peak_force_n,
             "handover_s": self.handover_s,
+            "phase_s": self.phase_s,
         })
     }
 }
@@ -149,6 +153,9 @@ pub struct TaskMonitor {
     peak_force: f64,
     handover_s: f64,
     last_force_stamp: Option<u64>,
+    phase_s: [f64; 4],
+    /// the previous truth sample's time and phase
+    last_truth: Option<(f64, Phase)>,
 }
 
 /// The hand-over band of [`TaskSummary::handover_s`].
@@ -167,6 +174,8 @@ impl TaskMonitor {
             peak_force: 0.0,
             handover_s: 0.0,
             last_force_stamp: None,
+            phase_s: [0.0; 4],
+            last_truth: None,
         }
     }
 
@@ -181,6 +190,12 @@ impl TaskMonitor {
         if t.flags & truth_flags::COMPLETED != 0 {
             self.completed_at = Some(now_s);
         }
+        // the time since the previous sample counts in the phase it showed (from the start on)
+        let (since, phase) = self.last_truth.unwrap_or((self.start_s, Phase::ToWorkTable));
+        if let Some(i) = Phase::ALL[..4].iter().position(|p| *p == phase) {
+            self.phase_s[i] += (now_s - since).max(0.0);
+        }
+        self.last_truth = Some((now_s, Phase::of(t)));
     }
 
     pub fn on_force(&mut self, f: &ForceCommand) {
@@ -225,6 +240,7 @@ impl TaskMonitor {
             min_obstacle_distance_m: if self.min_clearance.is_finite() { self.min_clearance } else { f64::NAN },
             peak_force_n: self.peak_force,
             handover_s: self.handover_s,
+            phase_s: self.phase_s,
         }
     }
 }
@@ -327,5 +343,23 @@ mod tests {
         let j = s.to_json();
         assert_eq!(j["t_task_s"], 32.5);
         assert_eq!(TaskMonitor::new(0.0).summary().to_json()["t_task_s"], serde_json::Value::Null);
+    }
+
+    #[test]
+    fn the_time_per_phase_adds_up_to_the_task_time() {
+        let mut m = TaskMonitor::new(0.0);
+        let at = |x: f64, flags: u32| SimTruth { pose: [x, 0.0, 0.0], goal_xy: [3.0, 0.0], flags, ..Default::default() };
+        // driving until 10 s, at the table until 25 s, carrying until 40 s, placing until 46 s
+        m.on_truth(5.0, &at(0.0, 0));
+        m.on_truth(10.0, &at(2.5, 0));
+        m.on_truth(25.0, &at(0.0, truth_flags::HOLDING));
+        m.on_truth(30.0, &at(0.0, truth_flags::HOLDING));
+        m.on_truth(40.0, &at(2.9, truth_flags::HOLDING));
+        m.on_truth(46.0, &at(2.9, truth_flags::COMPLETED));
+        m.on_truth(50.0, &at(0.0, truth_flags::COMPLETED));
+        let s = m.summary();
+        assert_eq!(s.phase_s, [10.0, 15.0, 15.0, 6.0]);
+        assert_eq!(s.phase_s.iter().sum::<f64>(), s.t_task_s);
+        assert_eq!(s.to_json()["phase_s"], serde_json::json!([10.0, 15.0, 15.0, 6.0]));
     }
 }

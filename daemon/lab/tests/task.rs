@@ -44,21 +44,12 @@ fn check(case: Case, world_name: &str, r: &LockstepRun) {
 
 /// Every case on `world`, two at a time (this machine has two cores).
 fn every_case(world_name: &str, text: &str) {
-    every_case_but(world_name, text, &[]);
-}
-
-/// As [`every_case`], but the cases in `known_short` (measured not to complete with the default
-/// operator, docs/TASK.md) need only end without a collision and with the operator's reason.
-fn every_case_but(world_name: &str, text: &str, known_short: &[Case]) {
-    let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
-        let hs: Vec<_> = CASES.iter().map(|&c| (c, sc.spawn(move || run(c, text)))).collect();
-        hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
-    });
-    for (c, r) in &results {
-        if known_short.contains(c) && !r.summary.completed {
-            assert_eq!(r.summary.collisions, 0, "{} on {world_name}: {:?}", c.name(), r.summary);
-            assert!(r.gave_up.is_some(), "{} on {world_name} ran out its bound without a reason: {:?}", c.name(), r.summary);
-        } else {
+    for pair in CASES.chunks(2) {
+        let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
+            let hs: Vec<_> = pair.iter().map(|&c| (c, sc.spawn(move || run(c, text)))).collect();
+            hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
+        });
+        for (c, r) in &results {
             check(*c, world_name, r);
         }
     }
@@ -73,9 +64,7 @@ fn every_case_completes_the_default_world() {
 
 #[test]
 fn every_case_completes_the_narrow_world() {
-    // S3 with the default operator gives up at the place: a sideways reach there turns the base
-    // and its re-plans run out (docs/TASK.md); the sampled population completes it 15/15
-    every_case_but("narrow", &world_file("narrow"), &[Case::S3]);
+    every_case("narrow", &world_file("narrow"));
 }
 
 #[test]
@@ -93,19 +82,26 @@ fn every_case_completes_a_hall_with_a_column_and_no_via_points() {
     every_case("hall", &world_file("hall"));
 }
 
-/// Random rooms nobody tuned the operator on: no case collides. (Completion there is measured,
-/// not asserted: `teleopd task-report --worlds` on generated rooms, docs/TASK.md.)
+/// Random rooms nobody tuned the operator on: no case collides, and a run the operator gave up
+/// ends there with its reason (the robot is not left to drift to the bound). (Completion there
+/// is measured, not asserted: `teleopd task-report --worlds` on generated rooms, docs/TASK.md.)
 #[test]
 fn no_case_collides_in_random_rooms() {
     for seed in [1, 2, 3, 4] {
         let text = teleop_lab::random_world::world_toml(seed);
-        let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
-            let hs: Vec<_> = [Case::S1, Case::S2, Case::C4].iter().map(|&c| (c, sc.spawn({ let text = &text; move || run(c, text) }))).collect();
-            hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
-        });
-        for (c, r) in &results {
-            assert_eq!(r.summary.collisions, 0, "{} in random room {seed}: {:?}", c.name(), r.summary);
-            assert!(r.summary.min_obstacle_distance_m > 0.0, "{} in random room {seed}: {:?}", c.name(), r.summary);
+        for pair in CASES.chunks(2) {
+            let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
+                let hs: Vec<_> = pair.iter().map(|&c| (c, sc.spawn({ let text = &text; move || run(c, text) }))).collect();
+                hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
+            });
+            for (c, r) in &results {
+                let what = format!("{} in random room {seed}: {:?}, gave up {:?}", c.name(), r.summary, r.gave_up);
+                assert_eq!(r.summary.collisions, 0, "{what}");
+                assert!(r.summary.min_obstacle_distance_m > 0.0, "{what}");
+                if r.gave_up.is_some() {
+                    assert!(!r.summary.completed && r.seconds < BOUND_S - 1.0, "{what}, ran {} s", r.seconds);
+                }
+            }
         }
     }
 }

@@ -201,6 +201,9 @@ impl<S: StylusSource, C: Clock> HapticDevice for MockDevice<S, C> {
         while let Some(t0) = self.clock.wait_until(next) {
             let t_s = t0.saturating_sub(first) as f64 * 1e-9;
             let (joints, buttons) = self.source.sample(t_s);
+            if self.source.finished() {
+                break;
+            }
             let action = tick(&ServoTick { now_ns: t0, deadline_ns: next, reading: Ok(Reading { joints, buttons }) });
             if action.stop {
                 break;
@@ -261,6 +264,33 @@ mod tests {
         assert!((d.source.felt[2][0] - 0.3).abs() < 1e-12);
         assert_eq!(d.last_force, [0.0; 3]);
         assert_eq!(d.report().skipped_periods, 0);
+    }
+
+    /// A hand that puts the stylus down after `n` samples.
+    struct LetsGo(u32);
+
+    impl StylusSource for LetsGo {
+        fn sample(&mut self, _t_s: f64) -> ([f64; 6], u32) {
+            self.0 = self.0.saturating_sub(1);
+            ([0.0; 6], 0)
+        }
+        fn finished(&self) -> bool {
+            self.0 == 0
+        }
+    }
+
+    #[test]
+    fn a_source_that_finished_ends_the_loop_before_its_tick_and_at_zero_force() {
+        let mut d = MockDevice::with_clock(LetsGo(3), 3.3, 1_000_000, SimClock { now_ns: 0 });
+        let mut ticks = 0;
+        d.control(&mut |_| {
+            ticks += 1;
+            ServoAction { force: [1.0, 0.0, 0.0], stop: ticks > 100 }
+        })
+        .unwrap();
+        // the third sample was the last: no tick ran on it
+        assert_eq!(ticks, 2);
+        assert_eq!(d.last_force, [0.0; 3]);
     }
 
     /// A clock on which every tick takes 2.5 periods.

@@ -19,6 +19,9 @@ const DWELL_S: f64 = 0.2;
 /// the operator concludes the system will not let the base closer here and looks for another
 /// spot, trusting the arm 3 cm less.
 const STUCK_NUDGES: u32 = 8;
+/// (choice) What the operator allows under the stall clearance it saw, m: the footprint
+/// rounded to the planner's grid.
+const GAP_SEEN_SLACK: f64 = 0.01;
 /// Manual: repositions in a row that leave the base where it is (it is at the table) before the
 /// operator looks for another spot.
 const MANUAL_STUCK: u32 = 3;
@@ -105,7 +108,7 @@ impl Operator {
             reach: self.reach_now,
             standoff: self.p.standoff.min(self.reach_now),
             mount: [m[0], m[1]],
-            gap: if self.manual() { plan::PARK_GAP } else { self.p.auto_gap },
+            gap: if self.manual() { plan::PARK_GAP } else { self.p.auto_gap.max(self.gap_seen) },
         });
         self.requested_at = t;
         self.stroke = None;
@@ -337,6 +340,11 @@ impl Operator {
         // stylus)
         let facing_err = wrap(phi - yaw);
         if along < 0.05 && facing_err.abs() > 0.3 && self.since.is_none() {
+            if self.seen_clearance < TOO_CLOSE {
+                // turning on the spot swings a corner of the footprint into something: stop,
+                // and find a way from here (backing out first, if it is that tight)
+                return self.replan(t, s);
+            }
             self.steer(facing_err, 0.0);
             return;
         }
@@ -432,9 +440,17 @@ impl Operator {
             self.aim = to;
             return;
         }
-        if auto && self.vel.1.abs() > 2.0 * STILL.1 && self.hand.y.abs() > 0.01 && self.stroke.is_some_and(|st| !st.done(t)) {
+        let moving = self.stroke.is_some_and(|st| !st.done(t));
+        // reach-aware: the arm works beside the table, where any turn shows and swings the
+        // footprint's corner towards it — the stylus comes well in at once, and stays on its
+        // way in (under Eq. 8 the base has backed off by then)
+        let ra = self.switching == Switching::ReachAware;
+        let beside = ra && self.seen_clearance < TOO_CLOSE;
+        let turning = self.vel.1.abs() > 2.0 * STILL.1 || (beside && self.vel.1.abs() > STILL.1);
+        let easing_in = ra && self.stroke.is_some_and(|st| !st.done(t) && st.to.y.abs() <= self.y_limit + 1e-9 && self.y_limit < self.hand.y.abs());
+        if auto && turning && self.hand.y.abs() > 0.01 && (moving || beside) && !easing_in {
             // a sideways push turned the base: not this far out sideways again
-            self.y_limit = self.hand.y.abs() - 0.006;
+            self.y_limit = (self.hand.y.abs() - if beside { 0.03 } else { 0.006 }).max(0.0);
             let mut to = self.hand;
             to.y = to.y.clamp(-self.y_limit, self.y_limit);
             self.stroke = Some(Stroke { from: self.hand, to, t0: t, t1: t + MIN_STROKE_S });
@@ -449,7 +465,11 @@ impl Operator {
         let err = self.arm_error(s);
         let e = (err[1].powi(2) + err[2].powi(2) + (err[0] * err[3]).powi(2)).sqrt();
         if e > 0.3 {
-            // lost it (the base moved away): look at the room again
+            if self.switching == Switching::ReachAware && self.base_still() {
+                // the base stopped where the arm cannot get there: not this spot again
+                self.spot_failed(s);
+            }
+            // or lost it (the base moved away): look at the room again
             return self.replan(t, s);
         }
         if e < self.p.tolerance {
@@ -545,6 +565,24 @@ impl Operator {
         j
     }
 
+    /// The arm could not get there from where the base stands and will not come closer: the
+    /// next spot must be nearer than this one (the arm trusted less) — or, under reach-aware
+    /// switching, where the base stopped farther from the table than planned, no nearer the
+    /// tables than that (a person learns where the switching stops the base).
+    fn spot_failed(&mut self, s: &SimTruth) {
+        let mount = self.arm_base(s.pose);
+        let s_true = (s.goal_xy[0] - mount[0]).hypot(s.goal_xy[1] - mount[1]);
+        let gap = self.p.auto_gap.max(self.gap_seen);
+        // (under Eq. 8 the base still creeps closer, slowly: no spot is ruled out by it)
+        let stops = self.switching == Switching::ReachAware && self.seen_clearance.is_finite();
+        if stops && self.seen_clearance - GAP_SEEN_SLACK > gap + GAP_SEEN_SLACK {
+            // it parked farther out than it planned: that, not the arm, was wrong
+            self.gap_seen = self.seen_clearance - GAP_SEEN_SLACK;
+            return;
+        }
+        self.reach_now = (self.reach_now.min(s_true) - 0.03).max(0.1);
+    }
+
     /// The arm cannot get there from here: drive closer (or back) and try again.
     fn arm_short(&mut self, t: f64, s: &SimTruth, err: [f64; 4]) {
         self.slips.repositions += 1;
@@ -562,7 +600,7 @@ impl Operator {
         let tries = if self.manual() { MANUAL_STUCK } else { STUCK_NUDGES };
         if err[1] > 0.0 && (self.auto_stuck.0 >= tries || (at_table && !self.manual())) {
             self.auto_stuck = (0, here);
-            self.reach_now = (self.reach_now.min(s_true) - 0.03).max(0.1);
+            self.spot_failed(s);
             return self.replan(t, s);
         }
         if self.manual() {

@@ -98,7 +98,7 @@ pub enum Phase {
 }
 
 /// What went wrong or had to be redone in a run, for the report.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Slips {
     /// an action begun in the wrong mode (manual)
     pub forgotten_modes: u32,
@@ -229,6 +229,9 @@ pub struct Operator {
     seen_mode: u32,
     seen_xi_v: f64,
     seen_clearance: f64,
+    /// reach-aware: the clearance at which the base would come no closer to a table under the
+    /// push, as seen (0 until seen): the operator parks no nearer than that from then on
+    gap_seen: f64,
     last_t: Option<f64>,
     /// button presses made, by bit (first, second)
     pub presses: [u64; 2],
@@ -305,6 +308,7 @@ impl Operator {
             seen_mode: Mode::Navigation as u32,
             seen_xi_v: 1.0,
             seen_clearance: f64::INFINITY,
+            gap_seen: 0.0,
             last_t: None,
             presses: [0; 2],
             slips: Slips::default(),
@@ -339,6 +343,14 @@ impl Operator {
                 self.push = 1.0;
                 self.stalled_since = None;
                 self.enter_with_mode(Mode::Navigation, Phase::Drive);
+            }
+            _ if self.gap_seen > self.p.auto_gap => {
+                // no spot that far out: the learnt stand-off was a preference, not a limit —
+                // ask again as trained (the base does creep closer under some pushes)
+                self.gap_seen = 0.0;
+                if let Some(s) = self.newest_seen {
+                    self.start_planning(self.requested_at, &s);
+                }
             }
             o => {
                 let goal = self.newest_seen.map(|s| s.goal_xy).unwrap_or([0.0; 2]);
@@ -531,6 +543,9 @@ impl crate::script::StylusSource for Operator {
     }
     fn feel(&mut self, f: [f64; 3]) {
         Operator::feel(self, f)
+    }
+    fn finished(&self) -> bool {
+        self.phase == Phase::GaveUp
     }
 }
 

@@ -68,6 +68,7 @@ fn a_stale_plan_is_ignored_and_an_impossible_task_ends_with_its_reason() {
     (none.seq, none.outcome) = (req.seq, Outcome::OutOfReach { closest: 0.9 });
     op.accept(&none);
     assert_eq!(op.phase(), Phase::GaveUp);
+    assert!(crate::script::StylusSource::finished(&op), "a source that gave up ends the device's loop");
     let why = op.gave_up().expect("a reason");
     assert!(why.contains("out of the arm's reach") && why.contains("0.90"), "{why}");
     // and it lets go of the stylus
@@ -161,4 +162,29 @@ fn a_population_differs_but_every_operator_is_valid() {
     assert!(spread(|o| o.reaction_ms) > 10.0);
     assert!(spread(|o| o.mental_ms) > 100.0);
     assert!(spread(|o| o.throughput_bits_s) > 0.2);
+}
+
+#[test]
+fn a_learnt_stand_off_without_a_spot_falls_back_to_the_trained_one_before_giving_up() {
+    let mut op = operator(1, Switching::ReachAware);
+    op.perceive(0.0, &truth(0.0, [3.0, 0.0]));
+    op.sample(0.5);
+    let first = op.take_request().unwrap();
+    assert_eq!(first.gap, op.p.auto_gap);
+    // the base was seen to stop 10 cm farther out than planned
+    op.gap_seen = op.p.auto_gap + 0.1;
+    op.start_planning(0.5, &truth(0.5, [3.0, 0.0]));
+    let learnt = op.take_request().unwrap();
+    assert!((learnt.gap - (op.p.auto_gap + 0.1)).abs() < 1e-12, "{learnt:?}");
+    let mut none = Planner::new(&open_room()).plan(&learnt);
+    none.outcome = Outcome::OutOfReach { closest: 0.9 };
+    op.accept(&none);
+    assert_eq!(op.phase(), Phase::Planning, "no spot that far out is no reason to stop");
+    assert!(!crate::script::StylusSource::finished(&op));
+    let trained = op.take_request().expect("asked again");
+    assert_eq!(trained.gap, op.p.auto_gap);
+    none.seq = trained.seq;
+    op.accept(&none);
+    assert_eq!(op.phase(), Phase::GaveUp, "with the trained stand-off the reason stands");
+    assert!(op.gave_up().unwrap().contains("out of the arm's reach"));
 }

@@ -33,6 +33,10 @@ impl TaskResult {
             peak_force_n: number("peak_force_n")?,
             // (absent from summaries written before it was measured)
             handover_s: number("handover_s").map(|v| if v.is_nan() { 0.0 } else { v })?,
+            phase_s: match task.get("phase_s") {
+                None | Some(serde_json::Value::Null) => [0.0; 4],
+                Some(v) => serde_json::from_value(v.clone()).map_err(|_| "`task.phase_s` must be four numbers".to_string())?,
+            },
         })
     }
 }

@@ -53,6 +53,10 @@ impl StylusSource for OperatorSource {
         self.op.feel(f)
     }
 
+    fn finished(&self) -> bool {
+        self.op.finished()
+    }
+
     fn report(&self) -> Option<serde_json::Value> {
         let truth = self.truth.counts();
         Some(json!({

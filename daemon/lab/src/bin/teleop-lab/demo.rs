@@ -489,6 +489,7 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         }
     }
     let t0 = Instant::now();
+    let mut operator_stopped = false;
     if args.task {
         watch.monitor = Some((t0, TaskMonitor::new(0.0)));
     }
@@ -507,10 +508,16 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         for p in procs.iter_mut() {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.exit = Some(exit_code(st));
-                failed_early.get_or_insert(p.name);
+                // the simulated operator put the stylus down (it gave up): the run is over,
+                // teleopd has halted the robot on the device's last sample
+                if p.name == "haptic-driver" && p.exit == Some(exit::OK) {
+                    operator_stopped = true;
+                } else {
+                    failed_early.get_or_insert(p.name);
+                }
             }
         }
-        if failed_early.is_some() {
+        if failed_early.is_some() || operator_stopped {
             break;
         }
         if t0.elapsed() >= Duration::from_secs(5) {
@@ -534,7 +541,7 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         console.say(&format!("demo: {name} exited early; stopping the stack"));
     }
     let task = watch.monitor.as_ref().map(|(_, m)| m.summary());
-    if task.is_some_and(|t| !t.completed) {
+    if task.is_some_and(|t| !t.completed) && !operator_stopped {
         console.say(&format!("demo: the task did not complete within {} s", args.seconds));
     }
     drop(watch);
@@ -557,6 +564,10 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     let mut summary = summarise(elapsed, &procs, stopped_cleanly && failed_early.is_none() && leftovers == 0);
     if let Some(t) = task {
         summary["task"] = t.to_json();
+    }
+    if operator_stopped {
+        let why = summary["operator"]["gave_up"].as_str().unwrap_or("no reason given").to_string();
+        console.say(&format!("demo: the operator gave up after {elapsed:.1} s: {why}"));
     }
     if let Some(v) = &view {
         summary["view"] = json!({ "url": v.shown, "exit": v.exit, "rss_peak_kib": v.rss_peak_kib });

@@ -105,6 +105,10 @@ enum Cmd {
         /// write the Markdown here (it is also printed)
         #[arg(long)]
         out: Option<PathBuf>,
+        /// also every run as a JSON line here (condition, operator, run, the task figures with
+        /// the time per phase, the slips)
+        #[arg(long)]
+        runs_json: Option<PathBuf>,
         /// simulated operators drawn from the population (operator/population.rs)
         #[arg(long, default_value_t = 3)]
         operators: u64,
@@ -334,8 +338,8 @@ fn main() {
             eprintln!("teleopd study: {e:#}");
             1
         }),
-        Cmd::TaskReport { config, worlds, cases, real, seconds, out, operators, repeats, seed, jobs, sensitivity } => {
-            task_report::run(task_report::Args { config, worlds, cases, real, seconds, out, operators, repeats, seed, jobs, sensitivity }).unwrap_or_else(|e| {
+        Cmd::TaskReport { config, worlds, cases, real, seconds, out, runs_json, operators, repeats, seed, jobs, sensitivity } => {
+            task_report::run(task_report::Args { config, worlds, cases, real, seconds, out, runs_json, operators, repeats, seed, jobs, sensitivity }).unwrap_or_else(|e| {
                 eprintln!("teleopd task-report: {e:#}");
                 1
             })

@@ -19,6 +19,7 @@ pub struct Args {
     pub real: bool,
     pub seconds: f64,
     pub out: Option<PathBuf>,
+    pub runs_json: Option<PathBuf>,
     pub operators: u64,
     pub repeats: u64,
     pub seed: u64,
@@ -66,6 +67,9 @@ fn s1_at_k_v(stack: &StackConfig) -> StackConfig {
 }
 
 const S1_KV: &str = "S1 at k_v";
+
+/// (choice) Lockstep runs per operator behind a `--real` report's comparison.
+const REFERENCE_REPEATS: u64 = 10;
 
 fn run_lockstep(c: &Condition, spec: &RunSpec, seed: u64, seconds: f64) -> RunResult {
     let mut s = c.stack.clone();
@@ -117,7 +121,12 @@ fn run_real(c: &Condition, spec: &RunSpec, seed: u64, seconds: f64) -> RunResult
         Err(e) => return fail(e.to_string()),
     };
     match teleop_lab::study::TaskResult::from_summary(&v) {
-        Ok(summary) => RunResult { spec: *spec, summary, slips: Default::default(), presses: [0; 2], gave_up: v["operator"]["gave_up"].as_str().map(String::from), error: None },
+        Ok(summary) => {
+            let op = &v["operator"];
+            let slips = serde_json::from_value(op["slips"].clone()).unwrap_or_default();
+            let presses = [op["presses_first"].as_u64().unwrap_or(0), op["presses_second"].as_u64().unwrap_or(0)];
+            RunResult { spec: *spec, summary, slips, presses, gave_up: op["gave_up"].as_str().map(String::from), error: None }
+        }
         Err(e) => fail(format!("demo summary: {e}")),
     }
 }
@@ -221,12 +230,41 @@ pub fn run(mut args: Args) -> Result<i32> {
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             let c = &conds[r.spec.condition];
             if n % 20 == 0 || args.real || !r.summary.completed {
-                let what = if r.summary.completed { format!("{:.1} s", r.summary.t_task_s) } else { r.gave_up.clone().or(r.error.clone()).unwrap_or_else(|| "not completed".into()) };
+                let p = r.summary.phase_s;
+                let what = if r.summary.completed {
+                    format!("{:.1} s (phases {:.1} / {:.1} / {:.1} / {:.1} s)", r.summary.t_task_s, p[0], p[1], p[2], p[3])
+                } else {
+                    r.gave_up.clone().or(r.error.clone()).unwrap_or_else(|| "not completed".into())
+                };
                 eprintln!("[{n}/{}] {} {} {} operator {} run {}: {what}", specs.len(), c.world, c.label, c.variant, r.spec.operator, r.spec.repeat);
             }
         },
     );
     let took = t0.elapsed().as_secs_f64();
+    // the real runs' reference: the same operators on the lockstep loop, with enough runs each
+    // that its own interval is narrow (seconds per run)
+    let lockstep_repeats = args.repeats.max(REFERENCE_REPEATS);
+    let reference = if args.real {
+        let specs = evaluation::plan(main_conds, args.operators, lockstep_repeats);
+        let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+        eprintln!("task-report: the lockstep reference, {} runs", specs.len());
+        evaluation::run_all(&specs, cores, |spec| run_lockstep(&conds[spec.condition], spec, args.seed, args.seconds), |_| {})
+    } else {
+        Vec::new()
+    };
+    if let Some(p) = &args.runs_json {
+        let mut lines = String::new();
+        for (r, real) in results.iter().map(|r| (r, args.real)).chain(reference.iter().map(|r| (r, false))) {
+            let c = &conds[r.spec.condition];
+            let v = serde_json::json!({
+                "world": c.world, "case": c.label, "variant": c.variant, "operator": r.spec.operator, "run": r.spec.repeat,
+                "real": real, "task": r.summary.to_json(), "slips": r.slips, "presses": r.presses,
+                "gave_up": r.gave_up, "error": r.error,
+            });
+            writeln!(lines, "{v}")?;
+        }
+        std::fs::write(p, lines).with_context(|| format!("cannot write {}", p.display()))?;
+    }
     let of = |k: usize| -> Vec<&RunResult> { results.iter().filter(|r| r.spec.condition == k).collect() };
     let find = |world: &str, label: &str, variant: &str| conds.iter().position(|c| c.world == world && c.label == label && c.variant == variant);
 
@@ -317,6 +355,38 @@ pub fn run(mut args: Args) -> Result<i32> {
                 c3.collisions,
                 c2.peak_force_mean,
                 c3.peak_force_mean
+            )?;
+        }
+    }
+    if args.real {
+        writeln!(md)?;
+        writeln!(md, "The real processes against the lockstep loop, the same operators ({lockstep_repeats} lockstep runs each): T_task mean ± 95 % CI over operators; real / lockstep paired by operator [95 % CI]; real − lockstep over runs (Welch) [95 % CI]. They agree when both intervals hold 1 and 0.")?;
+        writeln!(md)?;
+        writeln!(md, "| world | case | real T_task (s) | completed | lockstep T_task (s) | completed | real / lockstep | real − lockstep (s) | agree |")?;
+        writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
+        for (k, c) in conds.iter().enumerate().take(main_conds) {
+            let real = of(k);
+            let lock: Vec<&RunResult> = reference.iter().filter(|r| r.spec.condition == k).collect();
+            let (cr, cl) = (cell(&real), cell(&lock));
+            let ratio = paired_ratio(&lock, &real);
+            let diff = evaluation::welch_difference(&evaluation::completed_times(&lock), &evaluation::completed_times(&real));
+            let agree = match (ratio, diff) {
+                (Some((_, lo, hi, n)), Some((d, h))) if n >= 2 => if lo <= 1.0 && 1.0 <= hi && (d - h) <= 0.0 && 0.0 <= d + h { "yes" } else { "no" },
+                _ => "too few runs",
+            };
+            let diff = diff.map_or("—".into(), |(d, h)| format!("{d:+.1} [{:+.1}, {:+.1}]", d - h, d + h));
+            writeln!(
+                md,
+                "| {} | {} | {} | {}/{} | {} | {}/{} | {} | {diff} | {agree} |",
+                c.world,
+                c.label,
+                fmt_ci(cr.t_mean, cr.t_ci),
+                cr.completed,
+                cr.runs,
+                fmt_ci(cl.t_mean, cl.t_ci),
+                cl.completed,
+                cl.runs,
+                fmt_ratio(ratio)
             )?;
         }
     }
