@@ -249,6 +249,15 @@ pub fn welch_difference(a: &[f64], b: &[f64]) -> Option<(f64, f64)> {
     Some((mb - ma, t975(df.floor().max(1.0) as usize) * se2.sqrt()))
 }
 
+/// Whether two loops agree: the paired ratio's interval holds 1 and the difference's holds 0;
+/// None with fewer than two operators in the ratio or no difference.
+pub fn agree(ratio: Option<(f64, f64, f64, usize)>, diff: Option<(f64, f64)>) -> Option<bool> {
+    match (ratio, diff) {
+        (Some((_, lo, hi, n)), Some((d, h))) if n >= 2 => Some(lo <= 1.0 && 1.0 <= hi && d - h <= 0.0 && 0.0 <= d + h),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,6 +322,15 @@ mod tests {
         assert_eq!(df.floor(), 2.0);
         assert!((h - t975(2) * se2.sqrt()).abs() < 1e-12, "{h}");
         assert_eq!(welch_difference(&[1.0], &b), None);
+    }
+
+    #[test]
+    fn two_loops_agree_when_both_intervals_hold_no_difference() {
+        assert_eq!(agree(Some((1.02, 0.94, 1.10, 3)), Some((2.4, 9.0))), Some(true));
+        assert_eq!(agree(Some((1.2, 1.05, 1.4, 3)), Some((20.0, 30.0))), Some(false), "the ratio's interval misses 1");
+        assert_eq!(agree(Some((1.02, 0.94, 1.10, 3)), Some((12.0, 9.0))), Some(false), "the difference's misses 0");
+        assert_eq!(agree(Some((1.0, 1.0, 1.0, 1)), Some((0.0, 1.0))), None, "one operator");
+        assert_eq!(agree(Some((1.0, 0.9, 1.1, 3)), None), None);
     }
 
     #[test]

@@ -42,16 +42,21 @@ fn check(case: Case, world_name: &str, r: &LockstepRun) {
     }
 }
 
-/// Every case on `world`, two at a time (this machine has two cores).
-fn every_case(world_name: &str, text: &str) {
+/// Every case on `text`, two at a time (this machine has two cores).
+fn every_run(text: &str) -> Vec<(Case, LockstepRun)> {
+    let mut out = Vec::new();
     for pair in CASES.chunks(2) {
-        let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
+        std::thread::scope(|sc| {
             let hs: Vec<_> = pair.iter().map(|&c| (c, sc.spawn(move || run(c, text)))).collect();
-            hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
+            out.extend(hs.into_iter().map(|(c, h)| (c, h.join().unwrap())));
         });
-        for (c, r) in &results {
-            check(*c, world_name, r);
-        }
+    }
+    out
+}
+
+fn every_case(world_name: &str, text: &str) {
+    for (c, r) in &every_run(text) {
+        check(*c, world_name, r);
     }
 }
 
@@ -89,18 +94,12 @@ fn every_case_completes_a_hall_with_a_column_and_no_via_points() {
 fn no_case_collides_in_random_rooms() {
     for seed in [1, 2, 3, 4] {
         let text = teleop_lab::random_world::world_toml(seed);
-        for pair in CASES.chunks(2) {
-            let results: Vec<(Case, LockstepRun)> = std::thread::scope(|sc| {
-                let hs: Vec<_> = pair.iter().map(|&c| (c, sc.spawn({ let text = &text; move || run(c, text) }))).collect();
-                hs.into_iter().map(|(c, h)| (c, h.join().unwrap())).collect()
-            });
-            for (c, r) in &results {
-                let what = format!("{} in random room {seed}: {:?}, gave up {:?}", c.name(), r.summary, r.gave_up);
-                assert_eq!(r.summary.collisions, 0, "{what}");
-                assert!(r.summary.min_obstacle_distance_m > 0.0, "{what}");
-                if r.gave_up.is_some() {
-                    assert!(!r.summary.completed && r.seconds < BOUND_S - 1.0, "{what}, ran {} s", r.seconds);
-                }
+        for (c, r) in &every_run(&text) {
+            let what = format!("{} in random room {seed}: {:?}, gave up {:?}", c.name(), r.summary, r.gave_up);
+            assert_eq!(r.summary.collisions, 0, "{what}");
+            assert!(r.summary.min_obstacle_distance_m > 0.0, "{what}");
+            if r.gave_up.is_some() {
+                assert!(!r.summary.completed && r.seconds < BOUND_S - 1.0, "{what}, ran {} s", r.seconds);
             }
         }
     }

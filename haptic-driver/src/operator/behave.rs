@@ -123,8 +123,7 @@ impl Operator {
         if self.slips_this_leg > MAX_REPLANS {
             // the arm fell short from the spots tried (it trusts it less each time), or no way
             let why = if self.reach_now < self.p.arm_reach - 1e-9 {
-                let m = self.arm_base(s.pose);
-                Outcome::OutOfReach { closest: (s.goal_xy[0] - m[0]).hypot(s.goal_xy[1] - m[1]) }
+                Outcome::OutOfReach { closest: self.goal_distance(s) }
             } else {
                 Outcome::NoRoute
             };
@@ -332,9 +331,7 @@ impl Operator {
         let u = [phi.cos(), phi.sin()];
         let stage = plan.staging();
         let along = (pos[0] - stage[0]) * u[0] + (pos[1] - stage[1]) * u[1];
-        let mount = self.arm_base(s.pose);
-        let goal = s.goal_xy;
-        let s_true = (goal[0] - mount[0]).hypot(goal[1] - mount[1]);
+        let s_true = self.goal_distance(s);
         let judged = s_true * (1.0 + self.judgement);
         // first face the goal (a full sideways push turns the base even once the arm has the
         // stylus)
@@ -570,8 +567,7 @@ impl Operator {
     /// switching, where the base stopped farther from the table than planned, no nearer the
     /// tables than that (a person learns where the switching stops the base).
     fn spot_failed(&mut self, s: &SimTruth) {
-        let mount = self.arm_base(s.pose);
-        let s_true = (s.goal_xy[0] - mount[0]).hypot(s.goal_xy[1] - mount[1]);
+        let s_true = self.goal_distance(s);
         let gap = self.p.auto_gap.max(self.gap_seen);
         // (under Eq. 8 the base still creeps closer, slowly: no spot is ruled out by it)
         let stops = self.switching == Switching::ReachAware && self.seen_clearance.is_finite();
@@ -587,8 +583,7 @@ impl Operator {
     fn arm_short(&mut self, t: f64, s: &SimTruth, err: [f64; 4]) {
         self.slips.repositions += 1;
         self.stroke = None;
-        let mount = self.arm_base(s.pose);
-        let s_true = (s.goal_xy[0] - mount[0]).hypot(s.goal_xy[1] - mount[1]);
+        let s_true = self.goal_distance(s);
         let judged = s_true * (1.0 + self.judgement);
         // repositions (manual) or nudges (automatic) in a row that leave the base where it is
         let here = [s.pose[0], s.pose[1]];

@@ -349,7 +349,7 @@ impl Operator {
                 // ask again as trained (the base does creep closer under some pushes)
                 self.gap_seen = 0.0;
                 if let Some(s) = self.newest_seen {
-                    self.start_planning(self.requested_at, &s);
+                    self.start_planning(self.last_t.unwrap_or(self.requested_at), &s);
                 }
             }
             o => {
@@ -555,6 +555,12 @@ impl Operator {
         let m = self.p.arm_mount;
         let (sy, cy) = pose[2].sin_cos();
         [pose[0] + cy * m[0] - sy * m[1], pose[1] + sy * m[0] + cy * m[1]]
+    }
+
+    /// From the arm's base to the goal on the floor, where the truth shows the base, m.
+    fn goal_distance(&self, s: &SimTruth) -> f64 {
+        let m = self.arm_base(s.pose);
+        (s.goal_xy[0] - m[0]).hypot(s.goal_xy[1] - m[1])
     }
 
     /// (swing error rad, reach error m, height error m, fingertip radius m): target minus

@@ -490,6 +490,7 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     }
     let t0 = Instant::now();
     let mut operator_stopped = false;
+    let operated = args.haptic_args.iter().any(|a| a == "--operator");
     if args.task {
         watch.monitor = Some((t0, TaskMonitor::new(0.0)));
     }
@@ -510,7 +511,7 @@ pub fn run(args: DemoArgs) -> Result<i32> {
                 p.exit = Some(exit_code(st));
                 // the simulated operator put the stylus down (it gave up): the run is over,
                 // teleopd has halted the robot on the device's last sample
-                if p.name == "haptic-driver" && p.exit == Some(exit::OK) {
+                if operated && p.name == "haptic-driver" && p.exit == Some(exit::OK) {
                     operator_stopped = true;
                 } else {
                     failed_early.get_or_insert(p.name);

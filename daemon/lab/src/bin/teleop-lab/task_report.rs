@@ -370,9 +370,10 @@ pub fn run(mut args: Args) -> Result<i32> {
             let (cr, cl) = (cell(&real), cell(&lock));
             let ratio = paired_ratio(&lock, &real);
             let diff = evaluation::welch_difference(&evaluation::completed_times(&lock), &evaluation::completed_times(&real));
-            let agree = match (ratio, diff) {
-                (Some((_, lo, hi, n)), Some((d, h))) if n >= 2 => if lo <= 1.0 && 1.0 <= hi && (d - h) <= 0.0 && 0.0 <= d + h { "yes" } else { "no" },
-                _ => "too few runs",
+            let agree = match evaluation::agree(ratio, diff) {
+                Some(true) => "yes",
+                Some(false) => "no",
+                None => "too few runs",
             };
             let diff = diff.map_or("—".into(), |(d, h)| format!("{d:+.1} [{:+.1}, {:+.1}]", d - h, d + h));
             writeln!(
