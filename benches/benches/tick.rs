@@ -25,6 +25,7 @@ use shm_types::ipc::Gate;
 use shm_types::{DeviceStatus, ForceCommand, RobotCommand, RobotFeedback, StylusState};
 use std::hint::black_box;
 use std::time::Instant;
+use teleop_benches::iox::engaged_pipeline;
 use teleop_core::feedback;
 use teleop_core::mapper::Mapper;
 use teleop_core::xi;
@@ -106,8 +107,8 @@ struct TeleopdTick {
 impl TeleopdTick {
     fn new(inputs: Vec<Input>) -> Self {
         let stack = StackConfig::default();
-        let mut pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
-        let samples = inputs.iter().map(|i| pipe.stylus_sample(MS, &Reading { joints: i.joints, buttons: 0 }, DeviceStatus::Ok)).collect();
+        let mut pipe = engaged_pipeline(&stack.haptic);
+        let samples = inputs.iter().map(|i| pipe.stylus_sample(MS, &Reading { joints: i.joints, buttons: 0, docked: None }, DeviceStatus::Ok)).collect();
         Self { inputs, samples, core: Mapper::new(&stack.teleopd()), gates: Default::default(), k: 0, n: 0, now: 1_000 * MS }
     }
 
@@ -173,7 +174,7 @@ impl WholeTick {
         let limits = ProxyLimits { deadman_ns: 100 * MS, max_v: stack.robot.base.max_v, max_omega: stack.robot.base.max_omega };
         Self {
             inputs,
-            pipe: Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n),
+            pipe: engaged_pipeline(&stack.haptic),
             core: Mapper::new(&stack.teleopd()),
             proxy: Proxy::new(stack.robot.youbot.clone(), limits).with_contact_model(stack.robot.contact_model.clone()),
             base: stack.robot.base.clone(),
@@ -195,7 +196,7 @@ impl WholeTick {
         let input = self.inputs[self.k];
         self.k = (self.k + 1) % self.inputs.len();
         // haptic-driver: reading → stylus sample
-        let s = self.pipe.stylus_sample(now, &Reading { joints: input.joints, buttons: 0 }, DeviceStatus::Ok);
+        let s = self.pipe.stylus_sample(now, &Reading { joints: input.joints, buttons: 0, docked: None }, DeviceStatus::Ok);
         // teleopd, woken by the sample: admit it and the newest feedback, step
         if self.gates[0].admit(&s, now).is_ok() {
             self.core.on_stylus(&s, now);
@@ -274,7 +275,7 @@ fn parts(c: &mut Criterion) {
     let reach_target = robot_proxy::kinematics::fk(youbot, &[0.0, 0.5, 1.0, 0.8, 0.0]);
     let full = motion(f64::INFINITY);
     let driving = motion(DRIVE_PART_S);
-    let mut pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
+    let mut pipe = engaged_pipeline(&stack.haptic);
     let mut t = 1_000 * MS;
     let fc = ForceCommand { seq: 1, stamp_ns: t, f_e: [0.3, -0.2, 0.1], ..Default::default() };
 
@@ -357,7 +358,7 @@ fn parts(c: &mut Criterion) {
     g.bench_function("stylus_sample", |b| {
         b.iter(|| {
             t += MS;
-            let s: StylusState = pipe.stylus_sample(t, black_box(&Reading { joints: JOINTS, buttons: 0 }), DeviceStatus::Ok);
+            let s: StylusState = pipe.stylus_sample(t, black_box(&Reading { joints: JOINTS, buttons: 0, docked: None }), DeviceStatus::Ok);
             s
         })
     });
@@ -388,7 +389,7 @@ fn parts(c: &mut Criterion) {
     g.bench_function("youbot_ik_clamped_uncached", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(q_s))));
     g.bench_function("youbot_ik_reachable_uncached", |b| b.iter(|| robot_proxy::kinematics::ik(youbot, black_box(reach_target))));
     g.bench_function("mecanum", |b| b.iter(|| mecanum::wheels_from_twist(base, black_box(0.0), black_box(0.3), black_box(0.2))));
-    let mut tr = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
+    let mut tr = engaged_pipeline(&stack.haptic);
     let mut ft = t;
     g.bench_function("force_render", |b| {
         b.iter(|| {

@@ -27,6 +27,15 @@ enum Motion {
     },
 }
 
+/// The haptic driver's pipeline, the stylus taken up at neutral as a hand would: engaged, so
+/// what follows runs the live mapping (a bench that never passed neutral would time a hold).
+pub fn engaged_pipeline(cfg: &HapticConfig) -> Pipeline {
+    let mut pipe = Pipeline::new(cfg, cfg.nominal_max_force_n);
+    let q = kinematics::inverse_position(&cfg.omni, &Vector3::from(cfg.omni.neutral)).expect("the neutral is in reach");
+    pipe.stylus_sample(0, &Reading { joints: [q[0], q[1], q[2], 0.0, 0.0, 0.0], buttons: 0, docked: None }, DeviceStatus::Ok);
+    pipe
+}
+
 /// Builds stylus samples with the haptic driver's own pipeline (debouncer, Omni FK).
 pub struct StylusSource {
     pipe: Pipeline,
@@ -37,7 +46,7 @@ pub struct StylusSource {
 impl StylusSource {
     pub fn mock_motion() -> Self {
         let cfg = HapticConfig::default();
-        Self { pipe: Pipeline::new(&cfg, cfg.nominal_max_force_n), motion: Motion::Script(Script::default_motion()), t0: now_ns() }
+        Self { pipe: engaged_pipeline(&cfg), motion: Motion::Script(Script::default_motion()), t0: now_ns() }
     }
 
     /// The stylus held at neutral ± `dx` m along x (away from / toward the operator), switching
@@ -47,10 +56,10 @@ impl StylusSource {
         let reading = |sign: f64| -> Result<Reading> {
             let p = Vector3::from(cfg.omni.neutral) + Vector3::x() * (sign * dx);
             let q = kinematics::inverse_position(&cfg.omni, &p).ok_or_else(|| anyhow!("step target {p:?} out of the Omni's reach"))?;
-            Ok(Reading { joints: [q[0], q[1], q[2], 0.0, 0.0, 0.0], buttons: 0 })
+            Ok(Reading { joints: [q[0], q[1], q[2], 0.0, 0.0, 0.0], buttons: 0, docked: None })
         };
         Ok(Self {
-            pipe: Pipeline::new(&cfg, cfg.nominal_max_force_n),
+            pipe: engaged_pipeline(&cfg),
             motion: Motion::Steps { a: reading(1.0)?, b: reading(-1.0)?, half_ns: half_period.as_nanos() as u64 },
             t0: now_ns(),
         })
@@ -62,7 +71,7 @@ impl StylusSource {
         let (reading, sign) = match &mut self.motion {
             Motion::Script(script) => {
                 let (joints, buttons) = script.sample(t as f64 * 1e-9);
-                (Reading { joints, buttons }, 0.0)
+                (Reading { joints, buttons, docked: None }, 0.0)
             }
             Motion::Steps { a, b, half_ns } => {
                 if (t / *half_ns) & 1 == 0 {

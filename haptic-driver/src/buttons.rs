@@ -42,12 +42,14 @@ pub struct Debouncer {
     /// consecutive ticks on which the raw bit has differed from `state`
     counts: [u32; 2],
     changed: u32,
+    /// raw changes that reverted before they were taken (switch bounce)
+    pub flaps: u64,
 }
 
 impl Debouncer {
     /// `stable_ticks` 0 is taken as 1 (follow the raw input).
     pub fn new(stable_ticks: u32) -> Self {
-        Self { stable_ticks: stable_ticks.max(1), state: 0, counts: [0; 2], changed: 0 }
+        Self { stable_ticks: stable_ticks.max(1), state: 0, counts: [0; 2], changed: 0, flaps: 0 }
     }
 
     pub fn from_params(p: &ButtonParams) -> Self {
@@ -59,6 +61,9 @@ impl Debouncer {
         self.changed = 0;
         for (count, bit) in self.counts.iter_mut().zip(BITS) {
             if (raw ^ self.state) & bit == 0 {
+                if *count > 0 {
+                    self.flaps += 1;
+                }
                 *count = 0;
                 continue;
             }

@@ -1,6 +1,7 @@
 //! `[haptic]`: the haptic-driver's section of the stack's TOML file.
 
 use crate::buttons::ButtonParams;
+use crate::engage::EngageParams;
 use crate::kinematics::OmniParams;
 use crate::passivity::PassivityParams;
 use crate::render::RenderParams;
@@ -45,6 +46,7 @@ pub struct HapticConfig {
     pub render: RenderParams,
     pub passivity: PassivityParams,
     pub buttons: ButtonParams,
+    pub engage: EngageParams,
 }
 
 impl Default for HapticConfig {
@@ -65,6 +67,7 @@ impl Default for HapticConfig {
             render: RenderParams::default(),
             passivity: PassivityParams::default(),
             buttons: ButtonParams::default(),
+            engage: EngageParams::default(),
         }
     }
 }
@@ -93,7 +96,8 @@ impl HapticConfig {
         self.omni.validate("haptic.omni")?;
         self.render.validate("haptic.render")?;
         self.passivity.validate("haptic.passivity", self.render.damping_n_s_per_m)?;
-        self.buttons.validate("haptic.buttons")
+        self.buttons.validate("haptic.buttons")?;
+        self.engage.validate("haptic.engage")
     }
 
     pub fn period_ns(&self) -> u64 {

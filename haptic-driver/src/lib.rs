@@ -9,6 +9,7 @@ pub mod buttons;
 pub mod calibrate;
 pub mod config;
 pub mod device;
+pub mod engage;
 pub mod eval;
 pub mod feel;
 pub mod kinematics;

@@ -210,6 +210,12 @@ impl ForceRenderer {
         self.last_p = Some((now_ns, p));
     }
 
+    /// Drops the held command (the output then slews to zero), until the next command.
+    pub fn mute(&mut self) {
+        self.target = Vector3::zeros();
+        self.target_c = Vector3::zeros();
+    }
+
     /// The stylus velocity the damper acts on, m/s.
     pub fn velocity(&self) -> [f64; 3] {
         self.velocity.into()

@@ -8,8 +8,11 @@
 //! ```
 //!
 //! `t` in s, strictly increasing; `j1..j6` the paper-convention joints θ1..θ6 in rad (θ3
-//! relative to link 2, see [`crate::kinematics`]); `buttons` the raw button word (0..3). Blank
-//! lines and lines starting with `#` are skipped.
+//! relative to link 2, see [`crate::kinematics`]); `buttons` the raw button word (0..3). An
+//! optional last column `hand` says what the hand does from that row on: `1` holds the stylus,
+//! `0` lets go of it (it falls, [`Hand::Released`]; its joints are not used then), `dock` puts
+//! it in the inkwell. Without the column the hand always holds it. Blank lines and lines
+//! starting with `#` are skipped.
 
 use crate::kinematics::{inverse_position, OmniParams};
 use nalgebra::Vector3;
@@ -18,6 +21,8 @@ use std::f64::consts::PI;
 
 /// The column names the header line must hold, in order.
 pub const HEADER: [&str; 8] = ["t", "j1", "j2", "j3", "j4", "j5", "j6", "buttons"];
+/// The optional ninth column.
+pub const HAND_COLUMN: &str = "hand";
 
 /// One keyframe.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,6 +40,11 @@ pub struct ScriptRow {
 pub trait StylusSource {
     /// (joints θ1..θ6 in the paper's convention, rad; raw button word)
     fn sample(&mut self, t_s: f64) -> ([f64; 6], u32);
+    /// Whether the hand holds the stylus as of the last sample. While it does not, the mock
+    /// device moves the stylus by its own dynamics and ignores the joints sampled.
+    fn hand(&self) -> Hand {
+        Hand::Held
+    }
     /// The force the device renders (stylus frame, N): a hand holding the stylus feels it.
     fn feel(&mut self, _f: [f64; 3]) {}
     /// What the source has to say after a run (for the stats), if anything.
@@ -48,18 +58,33 @@ pub trait StylusSource {
     }
 }
 
+/// What the hand does with the stylus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Hand {
+    #[default]
+    Held,
+    /// let go: the stylus falls under its own weight
+    Released,
+    /// put in the inkwell
+    Docked,
+}
+
 /// Keyframes sampled by linear interpolation of the joints; buttons of the last row at or
 /// before t; the first row before the start, the last row after the end unless `looped`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Script {
     rows: Vec<ScriptRow>,
+    /// the hand from each row on (parallel to `rows`)
+    hands: Vec<Hand>,
+    /// the hand at the last sample
+    hand_now: Hand,
     /// Repeat with period `last.t − first.t`. A looped script should end where it starts, or
     /// the stylus jumps at the seam.
     pub looped: bool,
 }
 
 fn row_error(line: usize, col: usize, what: &str) -> String {
-    format!("line {line}, column {col} (`{}`): {what}", HEADER[col - 1])
+    format!("line {line}, column {col} (`{}`): {what}", HEADER.get(col - 1).copied().unwrap_or(HAND_COLUMN))
 }
 
 impl Script {
@@ -70,15 +95,24 @@ impl Script {
         let Some((hline, header)) = lines.next() else {
             return Err(format!("line 1: missing header `{want}`"));
         };
-        if !header.split(',').map(str::trim).eq(HEADER.iter().copied()) {
-            return Err(format!("line {hline}: header must be `{want}` (got `{header}`)"));
+        let with_hand = header.split(',').map(str::trim).eq(HEADER.iter().copied().chain([HAND_COLUMN]));
+        if !with_hand && !header.split(',').map(str::trim).eq(HEADER.iter().copied()) {
+            return Err(format!("line {hline}: header must be `{want}` or `{want},{HAND_COLUMN}` (got `{header}`)"));
         }
+        let columns = HEADER.len() + with_hand as usize;
         let mut rows: Vec<ScriptRow> = Vec::new();
+        let mut hands = Vec::new();
         for (line, text) in lines {
             let fields: Vec<&str> = text.split(',').map(str::trim).collect();
-            if fields.len() != HEADER.len() {
-                return Err(format!("line {line}: expected {} columns, found {}", HEADER.len(), fields.len()));
+            if fields.len() != columns {
+                return Err(format!("line {line}: expected {columns} columns, found {}", fields.len()));
             }
+            hands.push(match fields.get(8).copied() {
+                None | Some("1") => Hand::Held,
+                Some("0") => Hand::Released,
+                Some("dock") => Hand::Docked,
+                Some(h) => return Err(row_error(line, 9, &format!("`{h}` is not a hand (1 held, 0 let go, dock)"))),
+            });
             let mut nums = [0.0; 7];
             for (k, f) in fields[..7].iter().enumerate() {
                 let v: f64 = f.parse().map_err(|_| row_error(line, k + 1, &format!("`{f}` is not a number")))?;
@@ -105,7 +139,7 @@ impl Script {
         if rows.is_empty() {
             return Err(format!("line {hline}: no data rows after the header"));
         }
-        Ok(Script { rows, looped: false })
+        Ok(Script { rows, hands, hand_now: Hand::Held, looped: false })
     }
 
     /// Build from rows in memory: at least one, all finite, t strictly increasing.
@@ -124,7 +158,26 @@ impl Script {
                 return Err(format!("row {i}: t = {} s does not increase", r.t));
             }
         }
-        Ok(Script { rows, looped })
+        let hands = vec![Hand::Held; rows.len()];
+        Ok(Script { rows, hands, hand_now: Hand::Held, looped })
+    }
+
+    /// What the hand does at `t_s` (as [`Script::sample`] finds the row).
+    pub fn hand_at(&self, t_s: f64) -> Hand {
+        let t = self.local_t(t_s);
+        let i = self.rows.partition_point(|r| r.t <= t);
+        self.hands[i.saturating_sub(1)]
+    }
+
+    /// `t_s` folded into the script's period when looped.
+    fn local_t(&self, t_s: f64) -> f64 {
+        let (first, last) = (self.rows[0], self.rows[self.rows.len() - 1]);
+        let period = last.t - first.t;
+        if self.looped && period > 0.0 && t_s > last.t {
+            first.t + (t_s - first.t).rem_euclid(period)
+        } else {
+            t_s
+        }
     }
 
     pub fn rows(&self) -> &[ScriptRow] {
@@ -162,8 +215,7 @@ impl Script {
         if !t_s.is_finite() {
             return (first.joints, first.buttons);
         }
-        let period = last.t - first.t;
-        let t = if self.looped && period > 0.0 && t_s > last.t { first.t + (t_s - first.t).rem_euclid(period) } else { t_s };
+        let t = self.local_t(t_s);
         let i = rows.partition_point(|r| r.t <= t);
         if i == 0 {
             return (first.joints, first.buttons);
@@ -234,7 +286,11 @@ impl Script {
 
 impl StylusSource for Script {
     fn sample(&mut self, t_s: f64) -> ([f64; 6], u32) {
+        self.hand_now = if t_s.is_finite() { self.hand_at(t_s) } else { self.hands[0] };
         Script::sample(self, t_s)
+    }
+    fn hand(&self) -> Hand {
+        self.hand_now
     }
 }
 
@@ -268,6 +324,33 @@ mod tests {
         assert_eq!(s.sample(-1.0), s.sample(0.0));
         assert_eq!(s.sample(10.0), ([-0.2, 0.7, 0.4, 0.1, 0.2, 0.3], 3));
         assert_eq!(s.sample(f64::NAN), s.sample(0.0));
+    }
+
+    #[test]
+    fn the_hand_column_lets_go_docks_and_holds_and_names_its_errors() {
+        let csv = "t,j1,j2,j3,j4,j5,j6,buttons,hand\n\
+            0.0, 0.0, 0.5, 0.2, 0, 0, 0, 0, 1\n\
+            1.0, 0.0, 0.5, 0.2, 0, 0, 0, 0, 0\n\
+            2.0, 0.0, 0.5, 0.2, 0, 0, 0, 0, dock\n\
+            3.0, 0.0, 0.5, 0.2, 0, 0, 0, 0, 1\n";
+        let mut s = Script::parse(csv).unwrap();
+        let hands: Vec<Hand> = [0.5, 1.5, 2.5, 3.5, -1.0]
+            .iter()
+            .map(|t| {
+                StylusSource::sample(&mut s, *t);
+                StylusSource::hand(&s)
+            })
+            .collect();
+        assert_eq!(hands, [Hand::Held, Hand::Released, Hand::Docked, Hand::Held, Hand::Held]);
+        // without the column the hand always holds it
+        let mut plain = Script::parse(CSV).unwrap();
+        StylusSource::sample(&mut plain, 2.0);
+        assert_eq!(StylusSource::hand(&plain), Hand::Held);
+        let bad = csv.replace("dock", "maybe");
+        let e = Script::parse(&bad).unwrap_err();
+        assert!(e.contains("line 4, column 9 (`hand`)") && e.contains("maybe"), "{e}");
+        let e = Script::parse("t,j1,j2,j3,j4,j5,j6,buttons,hand\n0,0,0.5,0.2,0,0,0,0\n").unwrap_err();
+        assert!(e.contains("expected 9 columns"), "{e}");
     }
 
     #[test]

@@ -92,10 +92,13 @@ pub enum MapperStatus {
     Fault = 5,
     /// shutting down: the last samples command a safe state
     Stopping = 6,
+    /// the stylus is live but not engaged (no hand, docked, clutched, or not yet through
+    /// neutral: [`Engagement`]): hold the robot, zero force
+    Disengaged = 7,
 }
 
 impl MapperStatus {
-    pub const ALL: [MapperStatus; 7] = [
+    pub const ALL: [MapperStatus; 8] = [
         MapperStatus::Starting,
         MapperStatus::Running,
         MapperStatus::StylusStale,
@@ -103,6 +106,7 @@ impl MapperStatus {
         MapperStatus::Resuming,
         MapperStatus::Fault,
         MapperStatus::Stopping,
+        MapperStatus::Disengaged,
     ];
 
     pub fn from_u32(v: u32) -> Option<Self> {
@@ -118,10 +122,58 @@ impl MapperStatus {
             MapperStatus::Resuming => "resuming",
             MapperStatus::Fault => "fault",
             MapperStatus::Stopping => "stopping",
+            MapperStatus::Disengaged => "disengaged",
         }
     }
 
     /// The name of a status word as carried in a sample ("unknown" if it is none).
+    pub fn name_of(v: u32) -> &'static str {
+        Self::from_u32(v).map(Self::name).unwrap_or("unknown")
+    }
+}
+
+/// Whether a hand holds the stylus and the robot may follow it, as the haptic driver decides
+/// (`haptic_driver::engage`). The robot moves only while `Engaged`; every other state holds it
+/// (zero base command, the arm where it is, no force).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u32)]
+pub enum Engagement {
+    /// no hand on the stylus: it was let go, or a configured deadman is not held (the zero of
+    /// a sample, so a zeroed sample never moves the robot)
+    Released = 0,
+    /// the stylus rests in its inkwell
+    Docked = 1,
+    /// a hand holds the stylus, which has not passed through neutral since it was taken up
+    AwaitNeutral = 2,
+    /// the robot follows the stylus
+    Engaged = 3,
+    /// the clutch is held: the stylus moves without moving the robot (indexing)
+    Clutched = 4,
+    /// the stylus moved as if let go: the robot holds and the force is off for a few tens of
+    /// ms while the presence detector checks (then `Released`, or back to `Engaged`)
+    Checking = 5,
+}
+
+impl Engagement {
+    pub const ALL: [Engagement; 6] =
+        [Engagement::Released, Engagement::Docked, Engagement::AwaitNeutral, Engagement::Engaged, Engagement::Clutched, Engagement::Checking];
+
+    pub fn from_u32(v: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| *s as u32 == v)
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Engagement::Released => "released",
+            Engagement::Docked => "docked",
+            Engagement::AwaitNeutral => "await_neutral",
+            Engagement::Engaged => "engaged",
+            Engagement::Clutched => "clutched",
+            Engagement::Checking => "checking",
+        }
+    }
+
+    /// The name of an engagement word as carried in a sample ("unknown" if it is none).
     pub fn name_of(v: u32) -> &'static str {
         Self::from_u32(v).map(Self::name).unwrap_or("unknown")
     }
@@ -176,14 +228,18 @@ pub mod buttons {
 /// haptic-driver → teleopd, every device tick (1 kHz).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[repr(C)]
-#[type_name("teleop_StylusState_v1")]
+#[type_name("teleop_StylusState_v2")]
 pub struct StylusState {
     pub seq: u64,
     pub stamp_ns: u64,
     /// [`DeviceStatus`]
     pub status: u32,
-    /// debounced [`buttons`]
+    /// debounced [`buttons`], less any the engagement takes (a deadman or clutch button)
     pub buttons: u32,
+    /// [`Engagement`]
+    pub engagement: u32,
+    #[serde(skip)]
+    pub _reserved: u32,
     /// the six Omni joint angles in the paper's convention (θ3 relative to link 2), rad
     pub joints: [f64; 6],
     /// stylus position from the neutral point: x away from the operator, y left, z up, m

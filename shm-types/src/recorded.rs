@@ -269,7 +269,17 @@ mod tests {
     #[test]
     fn every_sample_round_trips_and_matches_its_schema() {
         let xi = Xi { xi_v: 0.25, xi_omega: 0.5, xi_theta: 0.5, xi_r: 0.75, xi_h: 1.0 };
-        round_trip(StylusState { seq: 3, stamp_ns: 1_500_000_123, status: 1, buttons: 2, joints: [0.1; 6], p_m: [0.01, -0.02, 0.03], q_m: [0.1, 0.2, 0.3] });
+        round_trip(StylusState {
+            seq: 3,
+            stamp_ns: 1_500_000_123,
+            status: 1,
+            buttons: 2,
+            engagement: crate::Engagement::Engaged as u32,
+            _reserved: 0,
+            joints: [0.1; 6],
+            p_m: [0.01, -0.02, 0.03],
+            q_m: [0.1, 0.2, 0.3],
+        });
         round_trip(ForceCommand { seq: 4, stamp_ns: 2_000_000_001, status: 1, stylus_seq: 3, f_e: [0.5, -0.25, 1.0], xi, ..Default::default() });
         round_trip(RobotCommand { seq: 5, stamp_ns: 7, status: 4, mode: 3, stylus_seq: 3, eta: [0.1, -0.2], q_s: [0.1, 0.3, 0.2], gripper: 0.01, xi });
         round_trip(RobotFeedback {

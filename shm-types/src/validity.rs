@@ -89,6 +89,9 @@ impl StylusState {
         if self.buttons & !buttons::ALL != 0 {
             return Err(Invalid::OutOfRange("buttons"));
         }
+        if Engagement::from_u32(self.engagement).is_none() {
+            return Err(Invalid::OutOfRange("engagement"));
+        }
         check("joints", &self.joints, TWO_PI)?;
         check("p_m", &self.p_m, Self::MAX_P_M)?;
         check_range("q_m.theta1", self.q_m[0], -TWO_PI, TWO_PI)?;
@@ -101,7 +104,7 @@ impl ForceCommand {
     /// No haptic device of this class renders more; anything above is a broken sender.
     pub const MAX_FORCE_N: f64 = 10.0;
     pub fn validate(&self) -> Result<(), Invalid> {
-        if self.status > MapperStatus::Stopping as u32 {
+        if MapperStatus::from_u32(self.status).is_none() {
             return Err(Invalid::UnknownStatus(self.status));
         }
         check_norm("f_e", &self.f_e, Self::MAX_FORCE_N)?;
@@ -116,7 +119,7 @@ impl RobotCommand {
     pub const MAX_OMEGA: f64 = 4.0;
     pub const MAX_GRIPPER: f64 = 0.03;
     pub fn validate(&self) -> Result<(), Invalid> {
-        if self.status > MapperStatus::Stopping as u32 {
+        if MapperStatus::from_u32(self.status).is_none() {
             return Err(Invalid::UnknownStatus(self.status));
         }
         if self.mode > Mode::ReachAware as u32 {
@@ -248,7 +251,7 @@ mod tests {
     use super::*;
 
     fn good_stylus() -> StylusState {
-        StylusState { seq: 1, stamp_ns: 1, status: DeviceStatus::Ok as u32, ..Default::default() }
+        StylusState { seq: 1, stamp_ns: 1, status: DeviceStatus::Ok as u32, engagement: Engagement::Engaged as u32, ..Default::default() }
     }
 
     #[test]

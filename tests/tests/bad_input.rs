@@ -144,6 +144,8 @@ fn malformed_stylus_and_feedback_never_move_the_robot_or_the_hand() {
             stamp_ns: now,
             status: DeviceStatus::Ok as u32,
             buttons: rng.pick(4) as u32,
+            engagement: shm_types::Engagement::Engaged as u32,
+            _reserved: 0,
             joints: [rng.f(-0.9, 0.9), rng.f(0.0, 1.0), rng.f(0.0, 1.0), 0.0, 0.0, 0.0],
             p_m: [rng.f(-0.05, 0.05), rng.f(-0.1, 0.1), rng.f(-0.03, 0.03)],
             q_m: [rng.f(-0.9, 0.9), rng.f(0.1, 0.25), rng.f(-0.05, 0.1)],

@@ -17,7 +17,8 @@ const MS: u64 = 1_000_000;
 
 /// A mock-stylus script: at the neutral point for 0.3 s, then pushed 30 mm forward and held, so
 /// the base drives forward at a steady speed.
-fn forward_script(dir: &Path) -> PathBuf {
+/// With `let_go_s`, a `hand` column lets go of the stylus then.
+fn script(dir: &Path, name: &str, let_go_s: Option<f64>) -> PathBuf {
     use haptic_driver::kinematics::{inverse_position, position, OmniParams};
     let p = OmniParams::default();
     let neutral = nalgebra::Vector3::from(p.neutral);
@@ -26,9 +27,15 @@ fn forward_script(dir: &Path) -> PathBuf {
     // sanity: the script really puts the stylus 30 mm forward
     let j = [fwd[0], fwd[1], fwd[2], 0.0, 0.0, 0.0];
     assert!((position(&p, &j) - neutral - nalgebra::Vector3::new(0.03, 0.0, 0.0)).norm() < 1e-6);
-    let row = |t: f64, q: [f64; 3]| format!("{t},{},{},{},0,0,0,0\n", q[0], q[1], q[2]);
-    let text = format!("t,j1,j2,j3,j4,j5,j6,buttons\n{}{}{}", row(0.0, mid), row(0.3, mid), row(0.8, fwd));
-    let path = dir.join("forward.csv");
+    let hand = if let_go_s.is_some() { ",1" } else { "" };
+    let row = |t: f64, q: [f64; 3]| format!("{t},{},{},{},0,0,0,0{hand}\n", q[0], q[1], q[2]);
+    let mut text = format!("t,j1,j2,j3,j4,j5,j6,buttons{}\n{}{}{}", if hand.is_empty() { "" } else { ",hand" }, row(0.0, mid), row(0.3, mid), row(0.8, fwd));
+    if let Some(t) = let_go_s {
+        text += &row(t, fwd);
+        text += &row(t + 0.0005, fwd).replace(",1\n", ",0\n");
+        text += &row(t + 60.0, fwd).replace(",1\n", ",0\n");
+    }
+    let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -60,10 +67,15 @@ struct Setup {
 }
 
 fn setup(tag: &str) -> Setup {
+    setup_with(tag, None)
+}
+
+/// [`setup`], the hand letting go of the stylus at `let_go_s` into the script.
+fn setup_with(tag: &str, let_go_s: Option<f64>) -> Setup {
     let prefix = unique_prefix(tag);
     let dir = std::env::temp_dir().join(format!("teleop-faults-{prefix}"));
     std::fs::create_dir_all(&dir).unwrap();
-    let script = forward_script(&dir);
+    let script = script(&dir, "forward.csv", let_go_s);
     let robot_record = dir.join("robot.csv");
     let haptic_record = dir.join("haptic.csv");
     let args = StackArgs {
@@ -130,6 +142,33 @@ fn drove_before(rows: &Rows, t_ns: u64) -> bool {
 fn force_norm(r: &[f64], rows: &Rows) -> f64 {
     let (x, y, z) = (rows.col("fx"), rows.col("fy"), rows.col("fz"));
     (r[x] * r[x] + r[y] * r[y] + r[z] * r[z]).sqrt()
+}
+
+#[test]
+fn a_stylus_let_go_while_driving_stops_the_base_and_the_force_through_the_real_processes() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    const LET_GO_S: f64 = 3.0;
+    let mut s = setup_with("letgo", Some(LET_GO_S));
+    assert!(wait_driving(&s.stack.prefix, Duration::from_secs(8)).is_some(), "the base never drove");
+    // (the script's clock starts at the haptic loop's first tick: its record's first row)
+    std::thread::sleep(Duration::from_millis((LET_GO_S * 1e3) as u64 + 1500));
+    wait_proxy_ticks(&s.stack.prefix, shm_types::now_ns(), 20);
+    stop_all(&mut s);
+    let haptic = Rows::read(&s.haptic_record);
+    let ht = haptic.col("t_ns");
+    let t_go = haptic.rows[0][ht] as u64 + (LET_GO_S * 1e9) as u64;
+    let robot = Rows::read(&s.robot_record);
+    assert!(drove_before(&robot, t_go), "the base was not driving when the hand let go");
+    // the detector's delay (about 10 ms), teleopd's tick and the proxy's 10 ms period, with room
+    // for a loaded machine; the lockstep test holds the 20 ms of the base command itself
+    assert_base_zero_after(&robot, t_go + 100 * MS, "a stylus let go");
+    for r in haptic.rows.iter().filter(|r| (r[ht] as u64) > t_go + 100 * MS) {
+        assert_eq!(force_norm(r, &haptic), 0.0, "force {:.1} ms after the hand let go", (r[ht] - t_go as f64) / 1e6);
+    }
+    let stats = s.stack.stats("haptic-driver");
+    assert_eq!(stats["summary"]["hand"]["presence_lost"], 1, "{}", stats["summary"]);
+    assert_eq!(stats["summary"]["engagement_at_stop"], "released");
+    std::fs::remove_dir_all(&s.dir).ok();
 }
 
 #[test]

@@ -45,7 +45,17 @@ struct Peer {
 }
 
 fn good_stylus(seq: u64) -> StylusState {
-    StylusState { seq, stamp_ns: now_ns(), status: DeviceStatus::Ok as u32, buttons: 0, joints: [0.0; 6], p_m: P_M, q_m: Q_M }
+    StylusState {
+        seq,
+        stamp_ns: now_ns(),
+        status: DeviceStatus::Ok as u32,
+        buttons: 0,
+        engagement: shm_types::Engagement::Engaged as u32,
+        _reserved: 0,
+        joints: [0.0; 6],
+        p_m: P_M,
+        q_m: Q_M,
+    }
 }
 
 fn good_feedback(seq: u64) -> RobotFeedback {

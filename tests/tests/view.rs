@@ -176,6 +176,7 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
         "id=\"phase\"",
         "id=\"clock\"",
         "id=\"status\"",
+        "id=\"hand\"",
         "id=\"xi-v\"",
         "id=\"xi-h\"",
         "id=\"force\"",
@@ -220,6 +221,8 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
     assert!(PHASES.contains(&phase.split(" (").next().unwrap()), "#phase shows a task phase: {phase}");
     assert!(b["console"].as_array().unwrap().is_empty(), "console errors: {}", b["console"]);
     assert_eq!(b["guard"], "simulator", "the simulator has no base guard to report");
+    // the simulated operator took the stylus up at neutral and holds it
+    assert_eq!(b["hand"], "engaged", "the hand indicator");
     let (damping, energy) = (b["pc-damping"].as_str().unwrap(), b["pc-energy"].as_str().unwrap());
     assert!(damping.ends_with("N·s/m") && energy.contains("mJ (worst"), "the passivity meter: {damping:?}, {energy:?}");
     let shots = b["shots"].as_array().unwrap();

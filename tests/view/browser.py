@@ -118,7 +118,7 @@ def main(url, out):
         result["phase"] = driver.find_element(By.ID, "phase").text
         # the passivity meter fills once the haptic driver's stats arrive (10 Hz)
         wait.until(lambda d: d.find_element(By.ID, "pc-energy").text.endswith(")"))
-        for key in ("clock", "status", "xi-h", "force", "mode", "guard", "pc-damping", "pc-energy"):
+        for key in ("clock", "status", "hand", "xi-h", "force", "mode", "guard", "pc-damping", "pc-energy"):
             result[key] = driver.find_element(By.ID, key).text
         # #xi-v and the stamp of the robot command it shows, every 100 ms for 3 s
         xi = []

@@ -1,6 +1,8 @@
 //! The mapper: the mapping loop's pure core. One call per wake-up turns the newest stylus sample
 //! and robot feedback into a force command and a robot command, for whichever case is
-//! configured, and supervises its inputs (stale → hold; fresh again → blend back, never step).
+//! configured, and supervises its inputs (stale → hold; fresh again → blend back, never step)
+//! and the stylus's engagement (no hand, docked, clutched, not yet at neutral → hold; the arm
+//! mapping re-anchored on each re-engagement, so the arm takes up from where it stopped).
 
 use crate::cases::{CaseConfig, Switching};
 use crate::config::{MappingConfig, TeleopdConfig};
@@ -9,7 +11,7 @@ use crate::guidance;
 use crate::mapping::Mapping;
 use crate::xi::{self, XiLaw};
 use shm_types::ipc::Sample;
-use shm_types::{buttons, driver_status, DeviceStatus, ForceCommand, MapperStatus, Mode, RobotCommand, RobotFeedback, StylusState, Xi};
+use shm_types::{buttons, driver_status, DeviceStatus, Engagement, ForceCommand, MapperStatus, Mode, RobotCommand, RobotFeedback, StylusState, Xi};
 
 /// Everything one step produced, for the ports and for the recorder.
 #[derive(Debug, Clone, Copy, Default)]
@@ -57,6 +59,14 @@ pub struct Mapper {
     /// ticks whose F_e the field bound cut ([`feedback::FieldBound`])
     pub field_bounded: u64,
     field: feedback::FieldBound,
+    /// δ: the arm mapping's anchor, Q_m − δ is what maps to Q_s (indexing; zero until the first
+    /// re-engagement)
+    anchor: [f64; 3],
+    /// Q_m of the last engaged stylus sample
+    engaged_q_m: Option<[f64; 3]>,
+    engaged: bool,
+    /// times the arm mapping was re-anchored
+    pub reanchors: u64,
 }
 
 /// A linear 0 → 1 ramp that starts at the first live tick after a hold, so that tick sends
@@ -112,6 +122,10 @@ impl Mapper {
             force_rejected: 0,
             field_bounded: 0,
             field: feedback::FieldBound::default(),
+            anchor: [0.0; 3],
+            engaged_q_m: None,
+            engaged: false,
+            reanchors: 0,
         }
     }
 
@@ -127,12 +141,29 @@ impl Mapper {
     /// A sample whose device status is not `Ok` (the driver stopping, or the device failed)
     /// carries no live reading: from it on the loop holds as for a silent stylus (status
     /// `StylusStale`, or `Fault` for a device fault), and its buttons are ignored.
+    ///
+    /// A stylus not engaged holds the robot too, and its button presses are ignored (a
+    /// dropped stylus must not toggle the gripper). On re-engagement the arm mapping is
+    /// re-anchored by how far the stylus moved while disengaged.
     pub fn on_stylus(&mut self, s: &StylusState, now_ns: u64) {
         if s.status != DeviceStatus::Ok as u32 {
             self.stylus = Some((*s, s.age_origin(now_ns)));
             return;
         }
-        let pressed = s.buttons & !self.buttons;
+        let engaged = s.engagement == Engagement::Engaged as u32;
+        // a refuted suspicion (a few tens of ms) is not an indexing: no re-anchor after it
+        let checking = s.engagement == Engagement::Checking as u32;
+        if engaged || checking {
+            if let (false, Some(q_a), false) = (self.engaged, self.engaged_q_m, checking) {
+                self.anchor = std::array::from_fn(|i| self.anchor[i] + s.q_m[i] - q_a[i]);
+                self.reanchors += 1;
+            }
+            if engaged {
+                self.engaged_q_m = Some(s.q_m);
+            }
+        }
+        self.engaged = engaged || (checking && self.engaged);
+        let pressed = if engaged { s.buttons & !self.buttons } else { 0 };
         self.buttons = s.buttons;
         if pressed & buttons::FIRST != 0 && self.case.switching == Switching::Manual {
             self.navigation = !self.navigation;
@@ -165,6 +196,8 @@ impl Mapper {
 
     /// One tick at `now_ns`. What each input state produces:
     ///
+    /// * a live stylus that is not engaged (`StylusState::engagement`) → `Disengaged`: held as
+    ///   for a silent stylus;
     /// * no stylus sample yet → `Starting`; stylus silent beyond `stylus_stale_ms`, or its
     ///   driver said it stops → `StylusStale` (`Fault` if the device reported a fault): η = 0,
     ///   Q_s held at its last value, F_e = 0, mode `Hold`;
@@ -192,6 +225,12 @@ impl Mapper {
             };
             return self.hold(now_ns);
         };
+        if s.engagement != Engagement::Engaged as u32 {
+            self.status = MapperStatus::Disengaged;
+            return self.hold(now_ns);
+        }
+        // the arm maps from the anchored stylus (indexing); the base and ξ from where it is
+        let q_m: [f64; 3] = std::array::from_fn(|i| s.q_m[i] - self.anchor[i]);
         let fb = self.feedback.map(|(f, _)| f);
         // Without any feedback yet, d is "far": nothing near, drive mode.
         let d = fb.map(|f| f.d).unwrap_or(RobotFeedback::MAX_DISTANCE);
@@ -210,7 +249,7 @@ impl Mapper {
             Switching::Manual => (xi::manual_xi(self.navigation), if self.navigation { Mode::Navigation } else { Mode::Manipulation }, XiLaw::Button),
         };
         let mut eta = self.mapping.eta(&xi_now, s.p_m);
-        let target_q_s = self.mapping.q_s(&xi_now, s.q_m);
+        let target_q_s = self.mapping.q_s(&xi_now, q_m);
         // Blend back after a hold so neither the arm reference nor η nor the force steps.
         let b_s = self.stylus_ramp.value(now_ns, self.resume_ns);
         let b_r = if robot_fresh { self.robot_ramp.value(now_ns, self.resume_ns) } else { 0.0 };
@@ -218,7 +257,7 @@ impl Mapper {
         let fc = &self.cfg.feedback;
         let mut terms = match (self.case.force_feedback, robot_fresh, fb) {
             (true, true, Some(f)) => {
-                let j = guidance::jacobians(&self.mapping, sw, law, s.p_m, s.q_m, &xi_now);
+                let j = guidance::jacobians(&self.mapping, sw, law, s.p_m, q_m, &xi_now);
                 // model-mediated contact: the robot's surface against this tick's own reference
                 let f_tou = match fc.contact {
                     feedback::ContactSource::Model if f.has(driver_status::CONTACT_MODEL) => feedback::model_contact(fc, f.contact_surface, q_s, f.f_tou),

@@ -3,7 +3,7 @@
 //! inputs blend back without a step. Synthetic samples on a synthetic 1 kHz clock.
 
 use proptest::prelude::*;
-use shm_types::{buttons, DeviceStatus, MapperStatus, Mode, RobotFeedback, StylusState};
+use shm_types::{buttons, DeviceStatus, Engagement, MapperStatus, Mode, RobotFeedback, StylusState};
 use teleop_core::cases::{Case, SupervisionConfig};
 use teleop_core::config::TeleopdConfig;
 use teleop_core::guidance;
@@ -51,11 +51,13 @@ struct Sim {
     seq_s: u64,
     seq_f: u64,
     last: Option<Outputs>,
+    /// what the stylus samples say of the hand
+    engagement: Engagement,
 }
 
 impl Sim {
     fn new(stack: &TeleopdConfig) -> Self {
-        Sim { core: Mapper::new(stack), now: 1_000_000_000, seq_s: 0, seq_f: 0, last: None }
+        Sim { core: Mapper::new(stack), now: 1_000_000_000, seq_s: 0, seq_f: 0, last: None, engagement: Engagement::Engaged }
     }
 
     fn case(case: Case) -> Self {
@@ -64,7 +66,17 @@ impl Sim {
 
     fn stylus_sample(&mut self, h: Hand, status: DeviceStatus) -> StylusState {
         self.seq_s += 1;
-        StylusState { seq: self.seq_s, stamp_ns: self.now, status: status as u32, buttons: h.buttons, joints: [0.0; 6], p_m: h.p_m, q_m: h.q_m }
+        StylusState {
+            seq: self.seq_s,
+            stamp_ns: self.now,
+            status: status as u32,
+            buttons: h.buttons,
+            engagement: self.engagement as u32,
+            _reserved: 0,
+            joints: [0.0; 6],
+            p_m: h.p_m,
+            q_m: h.q_m,
+        }
     }
 
     /// One 1 ms tick: the stylus sample (if any), feedback (if any, every 10th tick like a
@@ -646,18 +658,84 @@ fn arb_world() -> impl Strategy<Value = Option<World>> {
     )
 }
 
+#[test]
+fn a_stylus_not_engaged_holds_the_robot_and_its_buttons_do_nothing() {
+    for e in [Engagement::Released, Engagement::Docked, Engagement::AwaitNeutral, Engagement::Clutched, Engagement::Checking] {
+        let mut sim = Sim::case(Case::S2);
+        let live = sim.settle(HAND, FAR);
+        assert!(live.command.eta[0] > 0.0, "the stylus drives while engaged");
+        sim.engagement = e;
+        let gripper = live.command.gripper;
+        for out in sim.run(200, Some(Hand { buttons: buttons::SECOND, ..HAND }), Some(FAR)) {
+            assert_eq!(out.command.status, MapperStatus::Disengaged as u32, "{e:?}");
+            assert_eq!((out.command.eta, out.force.f_e, out.command.mode), ([0.0; 2], [0.0; 3], Mode::Hold as u32), "{e:?}");
+            assert_eq!(out.command.q_s, live.command.q_s, "{e:?}: the arm holds");
+            assert_eq!(out.command.gripper, gripper, "{e:?}: a press while disengaged toggles nothing");
+        }
+        // engaged again: the references blend back from the hold, no step
+        sim.engagement = Engagement::Engaged;
+        let outs = sim.run(RESUME_MS + 20, Some(HAND), Some(FAR));
+        assert!(outs.windows(2).all(|w| (w[1].command.eta[0] - w[0].command.eta[0]).abs() < 0.01), "{e:?}");
+        assert_eq!(outs.last().unwrap().command.status, MapperStatus::Running as u32);
+    }
+}
+
+#[test]
+fn re_engaging_re_anchors_the_arm_so_it_takes_up_from_where_it_stopped() {
+    // C3 in manipulation: Q_s follows Q_m
+    let mut sim = Sim::case(Case::C3);
+    sim.settle(HAND, FAR);
+    let before = sim.click(HAND, FAR, buttons::FIRST, 5);
+    let before = sim.run(RESUME_MS + 20, Some(HAND), Some(FAR)).pop().unwrap_or(before);
+    assert_eq!(before.command.mode, Mode::Manipulation as u32);
+    // clutched, the stylus moves 40 mm in reach and 30 mm down; released there
+    sim.engagement = Engagement::Clutched;
+    let moved = Hand { q_m: [HAND.q_m[0] - 0.1, HAND.q_m[1] + 0.04, HAND.q_m[2] - 0.03], ..HAND };
+    sim.run(100, Some(moved), Some(FAR));
+    sim.engagement = Engagement::Engaged;
+    let after = sim.run(RESUME_MS + 20, Some(moved), Some(FAR));
+    for o in &after {
+        for i in 0..3 {
+            assert!(
+                (o.command.q_s[i] - before.command.q_s[i]).abs() < 1e-9,
+                "the arm took up where it stopped: {:?} vs {:?}",
+                o.command.q_s,
+                before.command.q_s
+            );
+        }
+    }
+    // and from there it follows the stylus's moves, not its position
+    let further = Hand { q_m: [moved.q_m[0], moved.q_m[1] + 0.01, moved.q_m[2]], ..moved };
+    let o = sim.run(50, Some(further), Some(FAR)).pop().unwrap();
+    assert!((o.command.q_s[1] - before.command.q_s[1] - 0.01 * TeleopdConfig::default().mapping.gains.k_r).abs() < 1e-6, "{:?}", o.command.q_s);
+    // a refuted suspicion (checking) is no indexing: no re-anchor
+    let mut sim = Sim::case(Case::C3);
+    sim.settle(HAND, FAR);
+    sim.click(HAND, FAR, buttons::FIRST, 5);
+    sim.run(RESUME_MS + 20, Some(HAND), Some(FAR));
+    sim.engagement = Engagement::Checking;
+    sim.run(30, Some(moved), Some(FAR));
+    sim.engagement = Engagement::Engaged;
+    let o = sim.run(RESUME_MS + 20, Some(moved), Some(FAR)).pop().unwrap();
+    assert!((o.command.q_s[1] - before.command.q_s[1] - 0.04 * TeleopdConfig::default().mapping.gains.k_r).abs() < 1e-6, "{:?}", o.command.q_s);
+}
+
 proptest! {
     /// Whatever valid inputs arrive, with whatever gaps: every output is a valid sample, |F_e| is
     /// bounded, and no state but running/resuming drives the base or pushes the hand.
     #[test]
     fn outputs_are_always_valid_and_holds_are_still(
         case in prop::sample::select(Case::ALL.to_vec()),
-        steps in prop::collection::vec((arb_hand(), arb_world(), 1u64..40), 1..60),
+        steps in prop::collection::vec((arb_hand(), arb_world(), 1u64..40, prop::sample::select(Engagement::ALL.to_vec())), 1..60),
     ) {
         let mut sim = Sim::case(case);
-        for (hand, world, ms) in steps {
+        for (hand, world, ms, engagement) in steps {
+            sim.engagement = engagement;
             for _ in 0..ms {
                 let o = sim.tick(hand, world);
+                if hand.is_some() && engagement != Engagement::Engaged {
+                    prop_assert_eq!(o.command.status, MapperStatus::Disengaged as u32);
+                }
                 prop_assert_eq!(o.command.validate(), Ok(()));
                 prop_assert_eq!(o.force.validate(), Ok(()));
                 prop_assert!(norm(o.force.f_e) <= 3.5 + 1e-9);

@@ -36,6 +36,8 @@ fn a_tick_allocates_nothing() {
                     } else {
                         0
                     },
+                    engagement: shm_types::Engagement::Engaged as u32,
+                    _reserved: 0,
                     joints: [0.0; 6],
                     p_m: [0.05 * (i as f64 * 1e-3).sin(), 0.04, 0.0],
                     q_m: [0.3, 0.15, 0.05],

@@ -146,6 +146,8 @@ pub struct CellStats {
     pub strong: (f64, f64),
     pub worst_energy_mj: (f64, f64),
     pub slips: Slips,
+    /// the presence detector over the runs: (suspected, refuted, hands found gone)
+    pub hand: [u64; 3],
     /// the reasons runs gave up or failed, distinct, in order
     pub reasons: Vec<String>,
 }
@@ -218,6 +220,11 @@ pub fn cell(runs: &[&RunResult]) -> CellStats {
         peak_force_mean: runs.iter().map(|r| r.summary.peak_force_n).sum::<f64>() / n,
         switches_mean: runs.iter().map(|r| r.summary.mode_switches as f64).sum::<f64>() / n,
         slips,
+        hand: [
+            runs.iter().map(|r| r.summary.hand.suspected).sum(),
+            runs.iter().map(|r| r.summary.hand.refuted).sum(),
+            runs.iter().map(|r| r.summary.hand.presence_lost).sum(),
+        ],
         reasons,
     }
 }
@@ -288,6 +295,7 @@ mod tests {
                 handover_s: 0.0,
                 phase_s: [0.0; 4],
                 feel: Default::default(),
+                hand: Default::default(),
             },
             slips: Slips::default(),
             presses: [3, 2],

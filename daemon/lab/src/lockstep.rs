@@ -9,8 +9,9 @@
 use crate::stack::StackConfig;
 use crate::task::{TaskMonitor, TaskSummary};
 use haptic_driver::device::{HapticDevice, MockDevice, ServoAction, SimClock};
+use haptic_driver::engage::EngageCounters;
 use haptic_driver::pipeline::Pipeline;
-use haptic_driver::script::StylusSource;
+use haptic_driver::script::{Script, StylusSource};
 use haptic_operator::{Mind, Operator, Phase, Planner, Slips};
 use robot_proxy::driver::RobotDriver;
 use robot_proxy::proxy::{Proxy, ProxyLimits};
@@ -41,6 +42,8 @@ struct Watching {
     truth: Rc<Cell<Option<(f64, SimTruth)>>>,
     planner: Planner,
     phase: Rc<Cell<(Phase, Mind)>>,
+    /// the engagement the stack shows
+    indicator: haptic_driver::engage::Indicator,
 }
 
 impl StylusSource for Watching {
@@ -48,6 +51,7 @@ impl StylusSource for Watching {
         if let Some((t, truth)) = self.truth.take() {
             self.op.perceive(t, &truth);
         }
+        self.op.see_engagement(self.indicator.get());
         let out = self.op.sample(t_s);
         self.phase.set((self.op.phase(), self.op.mind()));
         if let Some(req) = self.op.take_request() {
@@ -62,6 +66,10 @@ impl StylusSource for Watching {
     }
 
     /// A plan that failed or a leg re-planned too often: the operator stops, and so does the run.
+    fn hand(&self) -> haptic_driver::script::Hand {
+        self.op.hand()
+    }
+
     fn finished(&self) -> bool {
         self.op.finished()
     }
@@ -78,6 +86,8 @@ pub struct Tick {
     pub rendered: [f64; 3],
     pub xi: shm_types::Xi,
     pub status: u32,
+    /// the base command η (v m/s, ω rad/s) and the arm reference Q_s teleopd sent
+    pub eta: [f64; 2],
     pub q_s: [f64; 3],
     /// the robot's distance d the mapper used, m, and the newest ground truth
     pub d: f64,
@@ -96,7 +106,7 @@ pub fn run_task(stack: &StackConfig, world: World, max_seconds: f64) -> Result<L
 }
 
 /// [`run_task`], showing every tick to `on_tick`.
-pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on_tick: impl FnMut(&Tick)) -> Result<LockstepRun, String> {
+pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, on_tick: impl FnMut(&Tick)) -> Result<LockstepRun, String> {
     stack.validate().map_err(|e| e.to_string())?;
     if let Err(why) = crate::feasibility::check(stack, &world) {
         let summary = TaskMonitor::new(0.0).summary();
@@ -105,25 +115,66 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
     let r = &stack.robot;
     let sim = Simulator::new(world, r.youbot.clone(), r.base.clone(), r.sim.clone()).map_err(|e| e.to_string())?;
     let room = sim.world().to_room(r.sim.footprint)?;
+    let h = &stack.haptic;
+    let op = Operator::new(stack.operator(), h.omni.clone(), crate::operator_switching(stack.mapping.case.switching));
+    let truth = Rc::new(Cell::new(None));
+    let phase = Rc::new(Cell::new((Phase::Waiting, Mind::default())));
+    let pipe = Pipeline::new(h, h.nominal_max_force_n);
+    let source = Watching { op, truth: truth.clone(), planner: Planner::new(&room), phase: phase.clone(), indicator: pipe.indicator.clone() };
+    let watched = |t_s: f64, tr: &SimTruth| truth.set(Some((t_s, *tr)));
+    let run = drive(stack, sim, source, pipe, max_seconds, true, &phase, watched, on_tick)?;
+    let op = &run.device.source.op;
+    let summary = TaskSummary { feel: run.pipe.feel_report(), hand: run.pipe.engage.counters, ..run.monitor.summary() };
+    Ok(LockstepRun { summary, seconds: run.seconds, presses: op.presses, slips: op.slips, gave_up: op.gave_up() })
+}
+
+/// A scripted stylus ([`Script`], with its `hand` column) driving the robot in `world` for
+/// `seconds` of simulated time, every tick shown to `on_tick`: the hardware-in-the-loop tests'
+/// lockstep twin. Returns the engagement's counters.
+pub fn run_script_with(stack: &StackConfig, world: World, script: Script, seconds: f64, on_tick: impl FnMut(&Tick)) -> Result<EngageCounters, String> {
+    stack.validate().map_err(|e| e.to_string())?;
+    let r = &stack.robot;
+    let sim = Simulator::new(world, r.youbot.clone(), r.base.clone(), r.sim.clone()).map_err(|e| e.to_string())?;
+    let pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
+    let phase = Cell::new((Phase::Waiting, Mind::default()));
+    let run = drive(stack, sim, script, pipe, seconds, false, &phase, |_, _| {}, on_tick)?;
+    Ok(run.pipe.engage.counters)
+}
+
+/// What [`drive`] leaves behind.
+struct Driven<S: StylusSource> {
+    device: MockDevice<S, SimClock>,
+    pipe: Pipeline,
+    monitor: TaskMonitor,
+    seconds: f64,
+}
+
+/// The loop every lockstep run shares: `source` on the mock device, the pipeline, the mapper,
+/// the proxy and the simulator, until `max_seconds` pass (or the task completes, with
+/// `until_done`). `on_truth` sees the ground truth at the proxy's rate.
+#[allow(clippy::too_many_arguments)]
+fn drive<S: StylusSource>(
+    stack: &StackConfig,
+    sim: Simulator,
+    source: S,
+    mut pipe: Pipeline,
+    max_seconds: f64,
+    until_done: bool,
+    phase: &Cell<(Phase, Mind)>,
+    mut on_truth: impl FnMut(f64, &SimTruth),
+    mut on_tick: impl FnMut(&Tick),
+) -> Result<Driven<S>, String> {
+    let r = &stack.robot;
     let mut driver = SimDriver::new(sim, r.sim.step_rate_hz);
     let limits = ProxyLimits { deadman_ns: (r.deadman_ms * 1e6) as u64, max_v: r.base.max_v, max_omega: r.base.max_omega };
     let mut proxy = Proxy::new(r.youbot.clone(), limits).with_contact_model(r.contact_model.clone());
     let mut core = Mapper::new(&stack.teleopd());
     let h = &stack.haptic;
-    let op = Operator::new(stack.operator(), h.omni.clone(), crate::operator_switching(stack.mapping.case.switching));
-    let truth = Rc::new(Cell::new(None));
-    let phase = Rc::new(Cell::new((Phase::Waiting, Mind::default())));
     let tick_ns = h.period_ns();
     let t0_ns: u64 = 1_000_000_000;
     // the first tick is due one period after the clock's start: at t0
     let clock = SimClock { now_ns: t0_ns - tick_ns };
-    let mut device = MockDevice::with_clock(
-        Watching { op, truth: truth.clone(), planner: Planner::new(&room), phase: phase.clone() },
-        h.nominal_max_force_n,
-        tick_ns,
-        clock,
-    );
-    let mut pipe = Pipeline::new(h, h.nominal_max_force_n);
+    let mut device = MockDevice::with_clock(source, h.nominal_max_force_n, tick_ns, clock).with_omni(h.omni.clone());
 
     let robot_every = (r.period_ns() / tick_ns).max(1);
     let ticks = (max_seconds * 1e9 / tick_ns as f64).ceil() as u64;
@@ -137,7 +188,7 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
     device
         .control(&mut |t| {
             let reading = match &t.reading {
-                _ if n >= ticks || monitor.completed() => return stop,
+                _ if n >= ticks || (until_done && monitor.completed()) => return stop,
                 Ok(r) => *r,
                 Err(e) => {
                     failure = Some(e.to_string());
@@ -159,6 +210,7 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
                 rendered: force,
                 xi: command.xi,
                 status: command.status,
+                eta: command.eta,
                 q_s: command.q_s,
                 d: last_d,
                 contact_surface: last_surface,
@@ -181,7 +233,7 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
                 core.on_feedback(&fb, now);
                 let tr = driver.sim.truth(fb_seq, now, Some(&command));
                 last_truth = tr;
-                truth.set(Some((t_s, tr)));
+                on_truth(t_s, &tr);
                 monitor.on_truth(t_s, &tr);
             }
             n += 1;
@@ -191,7 +243,5 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, mut on
     if let Some(e) = failure {
         return Err(e);
     }
-    let op = &device.source.op;
-    let summary = TaskSummary { feel: pipe.feel_report(), ..monitor.summary() };
-    Ok(LockstepRun { summary, seconds: (n * tick_ns) as f64 * 1e-9, presses: op.presses, slips: op.slips, gave_up: op.gave_up() })
+    Ok(Driven { device, pipe, monitor, seconds: (n * tick_ns) as f64 * 1e-9 })
 }

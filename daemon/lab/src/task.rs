@@ -29,6 +29,9 @@ pub struct TaskSummary {
     /// the feel of contact on the stylus (the rendered force over every stretch with ξ_h > 0.5)
     /// and the passivity observer's worst energy; zero where the run did not report it
     pub feel: haptic_driver::feel::FeelReport,
+    /// what the presence detector did (`haptic_driver::engage`): suspected releases, refuted
+    /// ones, hands found gone
+    pub hand: haptic_driver::engage::EngageCounters,
 }
 
 impl TaskSummary {
@@ -45,6 +48,9 @@ impl TaskSummary {
             "phase_s": self.phase_s,
         });
         // the feel is the haptic driver's: a run that did not report it carries none
+        if self.hand != haptic_driver::engage::EngageCounters::default() {
+            v["hand"] = serde_json::json!(self.hand);
+        }
         if self.feel != haptic_driver::feel::FeelReport::default() {
             v["feel"] = serde_json::json!(self.feel);
         }
@@ -250,6 +256,7 @@ impl TaskMonitor {
             handover_s: self.handover_s,
             phase_s: self.phase_s,
             feel: Default::default(),
+            hand: Default::default(),
         }
     }
 }

@@ -51,7 +51,7 @@ pub use params::OperatorParams;
 pub use plan::{Outcome, Plan, PlanRequest, Planner};
 use serde::Serialize;
 use shm_types::rng::XorShift64;
-use shm_types::{buttons, truth_flags, Mode, SimTruth};
+use shm_types::{buttons, truth_flags, Engagement, Mode, SimTruth};
 use std::f64::consts::PI;
 
 /// How the robot's motion is switched in the case being run: the operator knows it (a person is
@@ -233,6 +233,10 @@ pub struct Operator {
     /// push, as seen (0 until seen): the operator parks no nearer than that from then on
     gap_seen: f64,
     last_t: Option<f64>,
+    /// when the operator gave up and let go of the stylus, s
+    gave_up_at: Option<f64>,
+    /// the engagement the stack shows (its status light): the robot follows only when engaged
+    engagement_seen: Engagement,
     /// button presses made, by bit (first, second)
     pub presses: [u64; 2],
     pub slips: Slips,
@@ -310,6 +314,8 @@ impl Operator {
             seen_clearance: f64::INFINITY,
             gap_seen: 0.0,
             last_t: None,
+            gave_up_at: None,
+            engagement_seen: Engagement::Engaged,
             presses: [0; 2],
             slips: Slips::default(),
             auto_stuck: (0, [0.0; 2]),
@@ -385,6 +391,15 @@ impl Operator {
         }
     }
 
+    /// What the stack's status shows of the engagement. A person who sees the robot wait for
+    /// neutral brings the stylus back to it; one told that the stack thinks the stylus let go
+    /// (a false alarm: the hand is on it) lifts it a little towards neutral, which shows the
+    /// hand again. Either way the task resumes once engaged. (A model: the status is seen at
+    /// once.)
+    pub fn see_engagement(&mut self, e: Engagement) {
+        self.engagement_seen = e;
+    }
+
     /// The force rendered on the stylus (device frame, N).
     pub fn feel(&mut self, f: [f64; 3]) {
         if f.iter().all(|v| v.is_finite()) {
@@ -443,12 +458,18 @@ impl Operator {
     /// neuromuscular lag at bounded speed; a held push wanders with signal-dependent noise.
     fn move_hand(&mut self, t_s: f64, dt: f64) {
         let drift = self.drift.step(dt, &mut self.rng);
-        if let Some(s) = self.stroke {
+        let recentre = match self.engagement_seen {
+            Engagement::AwaitNeutral => Some(Vector3::zeros()),
+            Engagement::Released => Some(Vector3::new(0.0, 0.0, RELIFT_M)),
+            _ => None,
+        };
+        if let (Some(s), None) = (self.stroke, recentre) {
             self.hand = self.reachable(s.at(t_s));
             return;
         }
         let cv = self.p.motor_cv;
-        let aim = Vector3::new(self.aim.x * (1.0 + cv * drift[0]), self.aim.y * (1.0 + cv * drift[1]), self.aim.z);
+        let aim = recentre.unwrap_or(self.aim);
+        let aim = Vector3::new(aim.x * (1.0 + cv * drift[0]), aim.y * (1.0 + cv * drift[1]), aim.z);
         let step = (aim - self.hand) * (dt / NEUROMUSCULAR_S).min(1.0);
         let max = self.p.hand_speed * dt;
         let n = step.norm();
@@ -516,6 +537,9 @@ impl Operator {
     }
 
     fn enter(&mut self, phase: Phase) {
+        if phase == Phase::GaveUp && self.gave_up_at.is_none() {
+            self.gave_up_at = Some(self.last_t.unwrap_or(0.0));
+        }
         self.phase = phase;
         self.since = None;
         self.stalled_since = None;
@@ -544,6 +568,14 @@ impl Operator {
 
 mod behave;
 
+/// How far above neutral a hand told it let go lifts the stylus, m (more than the detector's
+/// re-grab distance).
+const RELIFT_M: f64 = 0.006;
+
+/// How long the device runs on after the operator let go of it, s: long enough for the stack to
+/// find the hand gone and stop the robot.
+pub const LET_GO_S: f64 = 1.0;
+
 impl haptic_driver::script::StylusSource for Operator {
     fn sample(&mut self, t_s: f64) -> ([f64; 6], u32) {
         Operator::sample(self, t_s)
@@ -551,8 +583,17 @@ impl haptic_driver::script::StylusSource for Operator {
     fn feel(&mut self, f: [f64; 3]) {
         Operator::feel(self, f)
     }
+    fn hand(&self) -> haptic_driver::script::Hand {
+        if self.phase == Phase::GaveUp {
+            haptic_driver::script::Hand::Released
+        } else {
+            haptic_driver::script::Hand::Held
+        }
+    }
+    /// An operator who gave up lets go of the stylus, which falls; the run ends
+    /// [`LET_GO_S`] later.
     fn finished(&self) -> bool {
-        self.phase == Phase::GaveUp
+        self.phase == Phase::GaveUp && self.last_t.unwrap_or(0.0) >= self.gave_up_at.unwrap_or(0.0) + LET_GO_S
     }
 }
 

@@ -68,14 +68,17 @@ fn a_stale_plan_is_ignored_and_an_impossible_task_ends_with_its_reason() {
     (none.seq, none.outcome) = (req.seq, Outcome::OutOfReach { closest: 0.9 });
     op.accept(&none);
     assert_eq!(op.phase(), Phase::GaveUp);
-    assert!(haptic_driver::script::StylusSource::finished(&op), "a source that gave up ends the device's loop");
+    use haptic_driver::script::{Hand, StylusSource};
+    assert_eq!(op.hand(), Hand::Released, "it lets go of the stylus");
+    assert!(!op.finished(), "the device runs on while the stylus falls");
     let why = op.gave_up().expect("a reason");
     assert!(why.contains("out of the arm's reach") && why.contains("0.90"), "{why}");
-    // and it lets go of the stylus
+    // its hand goes back to rest, and the device's loop ends LET_GO_S later
     for k in 0..2000 {
         op.sample(0.5 + k as f64 * 1e-3);
     }
     assert!(op.tip.norm() < 0.01, "tip {:?} after giving up", op.tip);
+    assert!(op.finished(), "a source that gave up ends the device's loop");
 }
 
 #[test]

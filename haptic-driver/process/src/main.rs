@@ -357,7 +357,7 @@ fn probe(cfg: &HapticConfig, json: bool) -> i32 {
 /// Opens the configured device; the mock plays `mock` (its calibration sweep, or its script).
 fn open_device<S: haptic_driver::script::StylusSource + 'static>(cfg: &HapticConfig, mock: S) -> Result<Box<dyn HapticDevice>, String> {
     match cfg.device {
-        DeviceKind::Mock => Ok(Box::new(MockDevice::new(mock, cfg.nominal_max_force_n, cfg.period_ns()))),
+        DeviceKind::Mock => Ok(Box::new(MockDevice::new(mock, cfg.nominal_max_force_n, cfg.period_ns()).with_omni(cfg.omni.clone()))),
         DeviceKind::Openhaptics => {
             let lib = (!cfg.hd_library.is_empty()).then(|| Path::new(&cfg.hd_library));
             let name = (!cfg.device_name.is_empty()).then_some(cfg.device_name.as_str());
@@ -454,12 +454,14 @@ fn run(
     // Opened before the device: the operator's device subscribes to the simulator's truth.
     let ipc = Ipc::open_cfg(ipc_cfg, "haptic-driver")?;
     let n = ipc.names.clone();
+    // the engagement the loop shows, which the simulated operator watches
+    let indicator = haptic_driver::engage::Indicator::default();
     let mut device: Box<dyn HapticDevice> = match (cfg.device, operator) {
         (DeviceKind::Mock, Some((params, switching))) => {
             let op = Operator::new(params, cfg.omni.clone(), switching);
             let truth = Inbox::<SimTruth>::new(ipc.subscriber(&n.sim_truth())?);
-            let source = OperatorSource::new(op, truth, ipc_cfg)?;
-            Box::new(MockDevice::new(source, cfg.nominal_max_force_n, cfg.period_ns()))
+            let source = OperatorSource::new(op, truth, ipc_cfg, indicator.clone())?;
+            Box::new(MockDevice::new(source, cfg.nominal_max_force_n, cfg.period_ns()).with_omni(cfg.omni.clone()))
         }
         (_, None) => {
             let script = if cfg.script.is_empty() {
@@ -504,7 +506,9 @@ fn run(
     }
     let reach = haptic_driver::calibrate::model_reach(&cfg.omni);
     let (tele, tele_thread) = telemetry::spawn(ipc_cfg.clone(), rt.realtime(), 4096, record, reach, (cfg.answer_wait_us, cfg.answer_wait));
-    let mut tick = Tick::open(&ipc, Pipeline::new(cfg, info.nominal_max_force_n), tele, cfg.answer_wait_ns(), cfg.answer_wait, cfg.period_ns())?;
+    let mut pipe = Pipeline::new(cfg, info.nominal_max_force_n);
+    pipe.indicator = indicator;
+    let mut tick = Tick::open(&ipc, pipe, tele, cfg.answer_wait_ns(), cfg.answer_wait, cfg.period_ns())?;
     tracing::info!(device = %info.model, rate_hz = cfg.rate_hz, realtime = rt.realtime(), "haptic loop starting");
     let sd = shm_types::notify::Notifier::from_env();
     sd.ready();
@@ -563,6 +567,10 @@ fn run(
             "answer_wait_us": { "p50": st.wait_us.p50, "p99": st.wait_us.p99 },
             "feel": pipe.feel_report(),
             "passivity_controller": cfg.passivity.controller,
+            // the presence detector and the engagement (`haptic_driver::engage`)
+            "hand": pipe.engage.counters,
+            "button_flaps": pipe.button_flaps(),
+            "engagement_at_stop": pipe.engage.state().name(),
         });
         if let Some(op) = report.source {
             s["operator"] = op.clone();

@@ -3,6 +3,7 @@
 //! robot-proxy's simulator backend.
 
 use crossbeam_channel::Receiver;
+use haptic_driver::engage::Indicator;
 use haptic_driver::script::StylusSource;
 use haptic_operator::{Operator, Plan, PlanRequest, Planner};
 use serde_json::json;
@@ -21,16 +22,18 @@ pub struct OperatorSource {
     requests: Lane<PlanRequest>,
     plans: Receiver<Plan>,
     planner: Option<JoinHandle<PlannerSummary>>,
+    /// the engagement the loop shows the operator
+    indicator: Indicator,
 }
 
 impl OperatorSource {
     /// The operator and its planner thread, which subscribes to the room on a node of its own.
-    pub fn new(op: Operator, truth: Inbox<SimTruth>, ipc: &IpcConfig) -> std::io::Result<Self> {
+    pub fn new(op: Operator, truth: Inbox<SimTruth>, ipc: &IpcConfig, indicator: Indicator) -> std::io::Result<Self> {
         let (requests, req_rx) = offthread::lane::<PlanRequest>(4);
         let (plan_tx, plans) = crossbeam_channel::bounded::<Plan>(4);
         let ipc = ipc.clone();
         let planner = offthread::spawn("operator-planner", Duration::from_millis(20), move || PlannerThread::open(&ipc, req_rx, plan_tx))?;
-        Ok(Self { op, truth, requests, plans, planner: Some(planner) })
+        Ok(Self { op, truth, requests, plans, planner: Some(planner), indicator })
     }
 }
 
@@ -46,11 +49,16 @@ impl StylusSource for OperatorSource {
         while let Ok(p) = self.plans.try_recv() {
             self.op.accept(&p);
         }
+        self.op.see_engagement(self.indicator.get());
         self.op.sample(t_s)
     }
 
     fn feel(&mut self, f: [f64; 3]) {
         self.op.feel(f)
+    }
+
+    fn hand(&self) -> haptic_driver::script::Hand {
+        self.op.hand()
     }
 
     fn finished(&self) -> bool {

@@ -8,9 +8,12 @@
 //!   lockstep loop);
 //! * [`openhaptics::HdDevice`]: a Phantom Omni / Geomagic Touch, whose servo thread is the clock.
 
+pub mod free;
 pub mod openhaptics;
 
+use crate::kinematics::OmniParams;
 use crate::script::StylusSource;
+use free::FreeStylus;
 
 /// One reading of the device, already in the paper's joint convention.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -18,6 +21,8 @@ pub struct Reading {
     pub joints: [f64; 6],
     /// raw button bits (bit 0 first button, bit 1 second), not yet debounced
     pub buttons: u32,
+    /// the inkwell switch, raw (true: the stylus rests in it); None on a device without one
+    pub docked: Option<bool>,
 }
 
 /// What `probe` reports and what the loop needs to know about the device.
@@ -146,8 +151,9 @@ impl Clock for SimClock {
 }
 
 /// The mock backend: joints from a scripted or programmatic source ([`StylusSource`], which
-/// also feels the rendered force), ticking on its clock at a fixed period. The last force
-/// written is kept, so tests can read it.
+/// also feels the rendered force), ticking on its clock at a fixed period. When the source's
+/// hand lets go the stylus falls ([`free`]); it has an inkwell. The last force written is kept,
+/// so tests can read it.
 pub struct MockDevice<S: StylusSource, C: Clock = RealClock> {
     pub source: S,
     pub clock: C,
@@ -156,6 +162,7 @@ pub struct MockDevice<S: StylusSource, C: Clock = RealClock> {
     pub forces_written: u64,
     pub nominal_max_force_n: f64,
     skipped_periods: u64,
+    stylus: FreeStylus,
 }
 
 impl<S: StylusSource> MockDevice<S, RealClock> {
@@ -167,7 +174,22 @@ impl<S: StylusSource> MockDevice<S, RealClock> {
 
 impl<S: StylusSource, C: Clock> MockDevice<S, C> {
     pub fn with_clock(source: S, nominal_max_force_n: f64, period_ns: u64, clock: C) -> Self {
-        Self { source, clock, period_ns, last_force: [0.0; 3], forces_written: 0, nominal_max_force_n, skipped_periods: 0 }
+        Self {
+            source,
+            clock,
+            period_ns,
+            last_force: [0.0; 3],
+            forces_written: 0,
+            nominal_max_force_n,
+            skipped_periods: 0,
+            stylus: FreeStylus::new(OmniParams::default()),
+        }
+    }
+
+    /// The Omni whose arm falls when let go (the default Omni otherwise).
+    pub fn with_omni(mut self, omni: OmniParams) -> Self {
+        self.stylus = FreeStylus::new(omni);
+        self
     }
 
     fn write_force(&mut self, f: [f64; 3]) {
@@ -198,13 +220,16 @@ impl<S: StylusSource, C: Clock> HapticDevice for MockDevice<S, C> {
         let period = self.period_ns;
         let first = self.clock.now_ns() + period;
         let mut next = first;
+        let mut last_s = 0.0;
         while let Some(t0) = self.clock.wait_until(next) {
             let t_s = t0.saturating_sub(first) as f64 * 1e-9;
-            let (joints, buttons) = self.source.sample(t_s);
+            let (held, buttons) = self.source.sample(t_s);
             if self.source.finished() {
                 break;
             }
-            let action = tick(&ServoTick { now_ns: t0, deadline_ns: next, reading: Ok(Reading { joints, buttons }) });
+            let (joints, docked) = self.stylus.step(t_s, t_s - last_s, held, self.source.hand(), self.last_force);
+            last_s = t_s;
+            let action = tick(&ServoTick { now_ns: t0, deadline_ns: next, reading: Ok(Reading { joints, buttons, docked: Some(docked) }) });
             if action.stop {
                 break;
             }

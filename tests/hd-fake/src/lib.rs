@@ -37,6 +37,7 @@
 //! | `HD_FAKE_INTERNAL_ERROR=N` | `internalErrorCode` of injected errors (default -1) |
 //! | `HD_FAKE_UNCALIBRATED=1` | `hdCheckCalibration` returns `HD_CALIBRATION_NEEDS_UPDATE` until `hdUpdateCalibration(HD_CALIBRATION_INKWELL)`; `=manual`: `HD_CALIBRATION_NEEDS_MANUAL_INPUT` for the first second (the stylus not yet in the inkwell), then as `1` |
 //! | `HD_FAKE_DEVICE_NAME=name` | one more device name `hdInitDevice` accepts |
+//! | `HD_FAKE_INKWELL_MS=N` | the stylus rests in the inkwell for the first N ms (`HD_CURRENT_INKWELL_SWITCH` reads 0), then is out of it (1, as it always is without the variable) |
 //! | `HD_FAKE_HANG_AFTER_TICKS=N` | after N servo ticks the scheduler keeps running but calls no callback any more (a hung driver), without an error |
 //!
 //! Numbers are decimal or `0x` hexadecimal.
@@ -91,6 +92,8 @@ struct Device {
     calibration: u32,
     /// while before this time, NEEDS_MANUAL_INPUT
     manual_until_ns: u64,
+    /// while before this time, the stylus is in the inkwell
+    inkwell_until_ns: u64,
     /// HD_FORCE_OUTPUT .. HD_ONE_FRAME_LIMIT
     caps: [bool; 5],
     depth: u32,
@@ -115,6 +118,7 @@ static DEV: Mutex<Device> = Mutex::new(Device {
     internal_code: -1,
     calibration: HD_CALIBRATION_OK,
     manual_until_ns: 0,
+    inkwell_until_ns: 0,
     caps: [false; 5],
     depth: 0,
     frames_ok: 0,
@@ -215,7 +219,9 @@ impl Device {
         Ok(match pname {
             HD_CURRENT_BUTTONS => one(snap.pose.buttons as f64),
             HD_LAST_BUTTONS => one(self.last.pose.buttons as f64),
-            HD_CURRENT_SAFETY_SWITCH | HD_CURRENT_INKWELL_SWITCH => one(0.0),
+            HD_CURRENT_SAFETY_SWITCH => one(0.0),
+            // 0 while the stylus rests in the inkwell, 1 out of it
+            HD_CURRENT_INKWELL_SWITCH => one((snap.t_ns >= self.inkwell_until_ns) as u8 as f64),
             HD_CURRENT_POSITION => three(snap.pose.position),
             HD_LAST_POSITION => three(self.last.pose.position),
             HD_CURRENT_VELOCITY => three(snap.velocity),
@@ -314,6 +320,7 @@ pub unsafe extern "C" fn hdInitDevice(name: *const c_char) -> c_uint {
         _ => HD_CALIBRATION_OK,
     };
     d.manual_until_ns = now + MANUAL_CALIBRATION_NS;
+    d.inkwell_until_ns = now + env_num("HD_FAKE_INKWELL_MS").map_or(0, |ms| ms.max(0) as u64 * 1_000_000);
     d.caps = [false; 5];
     d.depth = 0;
     d.frames_ok = 0;

@@ -14,6 +14,7 @@ fn task(completed: bool, t: f64) -> TaskResult {
         handover_s: 0.0,
         phase_s: [0.0; 4],
         feel: Default::default(),
+        hand: Default::default(),
     }
 }
 
@@ -228,7 +229,8 @@ fn task_result_from_the_demo_summary() {
             peak_force_n: 2.9,
             handover_s: 0.0,
             phase_s: [0.0; 4],
-            feel: Default::default()
+            feel: Default::default(),
+            hand: Default::default()
         }
     );
     let v = serde_json::json!({"task": {"completed": false, "t_task_s": 300.0, "mode_switches": 0, "collisions": 2,

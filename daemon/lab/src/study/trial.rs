@@ -39,6 +39,10 @@ impl TaskResult {
                 None | Some(serde_json::Value::Null) => Default::default(),
                 Some(v) => serde_json::from_value(v.clone()).map_err(|e| format!("`feel`: {e}"))?,
             },
+            hand: match task.get("hand").or_else(|| summary.get("hand")) {
+                None | Some(serde_json::Value::Null) => Default::default(),
+                Some(v) => serde_json::from_value(v.clone()).map_err(|e| format!("`hand`: {e}"))?,
+            },
         })
     }
 }

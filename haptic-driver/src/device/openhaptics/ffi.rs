@@ -33,6 +33,9 @@ pub mod hd {
     pub const HD_INVALID_LICENSE: u32 = 0x0600;
 
     pub const HD_CURRENT_BUTTONS: u32 = 0x2000;
+    /// HDboolean: 0 while the stylus rests in the inkwell, 1 out of it (public drivers agree;
+    /// the API reference does not say)
+    pub const HD_CURRENT_INKWELL_SWITCH: u32 = 0x2002;
     pub const HD_CURRENT_POSITION: u32 = 0x2050;
     pub const HD_CURRENT_JOINT_ANGLES: u32 = 0x2100;
     pub const HD_CURRENT_GIMBAL_ANGLES: u32 = 0x2150;
@@ -124,6 +127,8 @@ pub(super) struct Api {
     pub(super) disable: unsafe extern "C" fn(c_uint),
     pub(super) get_doublev: unsafe extern "C" fn(c_uint, *mut c_double),
     pub(super) get_integerv: unsafe extern "C" fn(c_uint, *mut c_int),
+    /// optional: `hdGetBooleanv` (HDboolean is an unsigned char)
+    pub(super) get_booleanv: Option<unsafe extern "C" fn(c_uint, *mut u8)>,
     pub(super) set_doublev: unsafe extern "C" fn(c_uint, *const c_double),
     pub(super) get_string: unsafe extern "C" fn(c_uint) -> *const c_char,
     pub(super) get_error: unsafe extern "C" fn() -> HdErrorInfo,
@@ -159,6 +164,7 @@ impl Api {
             disable: sym(lib, path, "hdDisable")?,
             get_doublev: sym(lib, path, "hdGetDoublev")?,
             get_integerv: sym(lib, path, "hdGetIntegerv")?,
+            get_booleanv: sym(lib, path, "hdGetBooleanv").ok(),
             set_doublev: sym(lib, path, "hdSetDoublev")?,
             get_string: sym(lib, path, "hdGetString")?,
             get_error: sym(lib, path, "hdGetError")?,

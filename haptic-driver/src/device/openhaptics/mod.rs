@@ -49,6 +49,9 @@ pub struct HdDevice {
     info: DeviceInfo,
     /// the style hdUpdateCalibration is called with (0: none we do automatically)
     calibration_style: u32,
+    /// the device has an inkwell switch (its calibration styles include INKWELL) and the
+    /// library reads booleans: HD_CURRENT_INKWELL_SWITCH is read every tick
+    inkwell: bool,
     library_path: PathBuf,
     closed: bool,
     // Last: the function pointers in `api` point into it.
@@ -112,6 +115,7 @@ impl HdDevice {
                 calibrated: false,
             },
             calibration_style: 0,
+            inkwell: false,
             library_path,
             closed: false,
             _lib: lib,
@@ -173,6 +177,9 @@ impl HdDevice {
         let api = self.api;
         let styles = api.integer(HD_CALIBRATION_STYLE) as u32;
         self.calibration_style = [HD_CALIBRATION_AUTO, HD_CALIBRATION_INKWELL].into_iter().find(|s| styles & s != 0).unwrap_or(0);
+        // (choice) only a device that calibrates in an inkwell has the switch; elsewhere the
+        // value would read "docked" for ever
+        self.inkwell = styles & HD_CALIBRATION_INKWELL != 0 && api.get_booleanv.is_some();
         // SAFETY: no arguments.
         let mut status = unsafe { (api.check_calibration)() };
         if status == HD_CALIBRATION_NEEDS_UPDATE && self.calibration_style != 0 {
@@ -209,7 +216,8 @@ impl HdDevice {
     /// asks to stop, an HD error occurs, the servo stalls, or `process::stop_requested()`.
     ///
     /// Each servo tick, between hdBeginFrame/hdEndFrame: HD_CURRENT_JOINT_ANGLES,
-    /// HD_CURRENT_GIMBAL_ANGLES and HD_CURRENT_BUTTONS → [`from_openhaptics`] → `Reading`;
+    /// HD_CURRENT_GIMBAL_ANGLES, HD_CURRENT_BUTTONS and (on a device with an inkwell)
+    /// HD_CURRENT_INKWELL_SWITCH (0 while the stylus rests in it) → [`from_openhaptics`] → `Reading`;
     /// `tick(Ok(reading), now_ns)` (CLOCK_MONOTONIC, `shm_types::now_ns`); its force →
     /// [`force_to_openhaptics`] → HD_CURRENT_FORCE. The force written is zero when `stop` is set,
     /// and is scaled down to HD_NOMINAL_MAX_FORCE (the device would refuse it with
@@ -243,6 +251,7 @@ impl HdDevice {
             hhd: self.hhd,
             max_force_n: self.info.nominal_max_force_n,
             calibration_style: self.calibration_style,
+            inkwell: self.inkwell,
             needs_calibration: !self.info.calibrated,
             detail: String::with_capacity(SERVO_DETAIL_CAP),
             failure: None,

@@ -33,6 +33,7 @@ pub(super) struct ServoCtx<'a, F> {
     pub(super) hhd: u32,
     pub(super) max_force_n: f64,
     pub(super) calibration_style: u32,
+    pub(super) inkwell: bool,
     pub(super) needs_calibration: bool,
     /// preallocated room for the detail of the error passed to `tick`
     pub(super) detail: String,
@@ -149,18 +150,22 @@ where
             }
         }
 
-        let (mut joints, mut gimbal, mut buttons) = ([0.0f64; 3], [0.0f64; 3], [0 as c_int; 4]);
+        let (mut joints, mut gimbal, mut buttons, mut out_of_inkwell) = ([0.0f64; 3], [0.0f64; 3], [0 as c_int; 4], [1u8; 4]);
         // SAFETY: our handle; three doubles each, and room for the button bits.
         unsafe {
             (api.begin_frame)(self.hhd);
             (api.get_doublev)(HD_CURRENT_JOINT_ANGLES, joints.as_mut_ptr());
             (api.get_doublev)(HD_CURRENT_GIMBAL_ANGLES, gimbal.as_mut_ptr());
             (api.get_integerv)(HD_CURRENT_BUTTONS, buttons.as_mut_ptr());
+            if let (true, Some(get)) = (self.inkwell, api.get_booleanv) {
+                get(HD_CURRENT_INKWELL_SWITCH, out_of_inkwell.as_mut_ptr());
+            }
         }
         if let Some(e) = api.pop_error() {
             return self.fail(e, "reading the device (hdBeginFrame, HD_CURRENT_JOINT_ANGLES/GIMBAL_ANGLES/BUTTONS)", true);
         }
-        let reading = Reading { joints: from_openhaptics(joints, gimbal), buttons: buttons[0] as u32 };
+        let docked = self.inkwell.then_some(out_of_inkwell[0] == 0);
+        let reading = Reading { joints: from_openhaptics(joints, gimbal), buttons: buttons[0] as u32, docked };
         let now = shm_types::now_ns();
         let action = match catch_unwind(AssertUnwindSafe(|| (self.tick)(Ok(reading), now))) {
             Ok(a) => a,

@@ -152,6 +152,11 @@ fn fake_servo_loop_reads_joints_and_renders_forces() {
 }
 
 #[test]
+fn fake_inkwell_switch_reads_docked_then_out() {
+    child("inkwell", &[("HD_FAKE_INKWELL_MS", "300")]);
+}
+
+#[test]
 fn fake_forces_beyond_the_nominal_maximum_are_scaled_not_refused() {
     let log = tmp("clamp.log");
     child("clamp", &[("HD_FAKE_FORCE_LOG", log.to_str().unwrap())]);
@@ -285,6 +290,21 @@ fn child_entry() {
             assert!(readings.iter().any(|r| r.buttons & 1 == 1));
             let again = dev.run(constant([0.0; 3], 1)).unwrap_err();
             assert_eq!(again.name, "HD_DEVICE_CLOSED");
+        }
+        "inkwell" => {
+            // the Omni calibrates in its inkwell, so it has the switch: in it for the first
+            // 300 ms after hdInitDevice, out of it after
+            let mut dev = HdDevice::open(lib, None).unwrap();
+            let mut docked = Vec::with_capacity(600);
+            let r = dev.run(|r, _| {
+                docked.push(r.expect("no error expected").docked);
+                ServoAction { force: [0.0; 3], stop: docked.len() == 600 }
+            });
+            assert_eq!(r, Ok(()));
+            assert_eq!(docked[0], Some(true), "in the inkwell at the start");
+            assert_eq!(docked[599], Some(false), "out of it after 300 ms");
+            let flips = docked.windows(2).filter(|w| w[0] != w[1]).count();
+            assert_eq!(flips, 1, "one change: {docked:?}");
         }
         "clamp" => {
             let mut dev = HdDevice::open(lib, None).unwrap();

@@ -12,7 +12,7 @@ use crossbeam_channel::{Receiver, Sender};
 use serde_json::{json, Value};
 use shm_types::ipc::{Inbox, Ipc};
 use shm_types::process::{self, exit};
-use shm_types::{ForceCommand, HapticStats, MapperStatus, RobotCommand, RobotFeedback, SimTruth, StylusState};
+use shm_types::{Engagement, ForceCommand, HapticStats, MapperStatus, RobotCommand, RobotFeedback, SimTruth, StylusState};
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal, Read, Write};
 use std::net::SocketAddr;
@@ -374,7 +374,9 @@ impl Watch {
                 let painted = match (colour, MapperStatus::from_u32(c.status)) {
                     (false, _) => status.to_string(),
                     (true, Some(MapperStatus::Running)) => format!("\x1b[32m{status}\x1b[0m"),
-                    (true, Some(MapperStatus::Resuming | MapperStatus::Starting | MapperStatus::Stopping)) => format!("\x1b[33m{status}\x1b[0m"),
+                    (true, Some(MapperStatus::Resuming | MapperStatus::Starting | MapperStatus::Stopping | MapperStatus::Disengaged)) => {
+                        format!("\x1b[33m{status}\x1b[0m")
+                    }
                     (true, _) => format!("\x1b[31m{status}\x1b[0m"),
                 };
                 s += &format!("  xi_v {:.2}", c.xi.xi_v);
@@ -383,6 +385,9 @@ impl Watch {
                     s += &format!("  |F_e| {n:4.2} N");
                 }
                 s += &format!("  {painted}");
+                if let Some(st) = &self.last.0 {
+                    s += &format!(" hand {}", Engagement::name_of(st.engagement));
+                }
             }
             None => s += "  (no robot command yet)",
         }

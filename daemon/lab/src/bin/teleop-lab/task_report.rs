@@ -352,15 +352,15 @@ pub fn run(mut args: Args) -> Result<i32> {
     )?;
     writeln!(md, "T_task: mean over operators of each operator's mean over its completed runs, ± the 95 % CI over operators (t, N − 1 df); within: the SD of one operator's runs.")?;
     writeln!(md)?;
-    writeln!(md, "| world | case | T_task (s) | within SD (s) | completed | collisions (runs) | peak \\|F_e\\| (N) | mode switches | slips: forgotten / double / repositions / replans |")?;
-    writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
+    writeln!(md, "| world | case | T_task (s) | within SD (s) | completed | collisions (runs) | peak \\|F_e\\| (N) | mode switches | slips: forgotten / double / repositions / replans | hand: suspected / refuted / gone |")?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|")?;
     let mut reasons: Vec<String> = Vec::new();
     for (k, c) in conds.iter().enumerate().take(main_conds) {
         let st = cell(&of(k));
         let (lo, hi) = wilson(st.completed, st.runs);
         writeln!(
             md,
-            "| {} | {} | {} | {} | {}/{} [{:.0}–{:.0} %] | {} ({}) | {} | {} | {} / {} / {} / {} |",
+            "| {} | {} | {} | {} | {}/{} [{:.0}–{:.0} %] | {} ({}) | {} | {} | {} / {} / {} / {} | {} / {} / {} |",
             c.world,
             c.label,
             fmt_ci(st.t_mean, st.t_ci),
@@ -376,7 +376,10 @@ pub fn run(mut args: Args) -> Result<i32> {
             st.slips.forgotten_modes,
             st.slips.double_presses,
             st.slips.repositions,
-            st.slips.replans
+            st.slips.replans,
+            st.hand[0],
+            st.hand[1],
+            st.hand[2]
         )?;
         for r in st.reasons {
             let line = format!("{} {}: {r}", c.world, c.label);

@@ -6,7 +6,16 @@
 const $ = (id) => document.getElementById(id);
 const STATUS_CLASS = {
   running: "running", resuming: "resuming", stylus_stale: "stale", robot_stale: "stale",
-  fault: "fault", starting: "idle", stopping: "idle",
+  fault: "fault", starting: "idle", stopping: "idle", disengaged: "resuming",
+};
+// shm_types::Engagement, by value: whether a hand holds the stylus and the robot follows it
+const ENGAGEMENT = ["released", "docked", "await_neutral", "engaged", "clutched", "checking"];
+const HAND_TEXT = {
+  released: "let go", docked: "in the inkwell", await_neutral: "to neutral", engaged: "engaged",
+  clutched: "clutched", checking: "checking",
+};
+const HAND_CLASS = {
+  released: "fault", docked: "idle", await_neutral: "resuming", engaged: "running", clutched: "resuming", checking: "stale",
 };
 const MODES = ["hold", "navigation", "manipulation", "blended", "reach-aware"];
 const ROBOT_FILL = "#1565c0"; // the base footprint (the browser test looks for this colour)
@@ -361,9 +370,16 @@ function drawTexts(f, now) {
     st.textContent = cmd ? `no data (${(age / 1000).toFixed(0)} s)` : "waiting for the stack";
     st.className = "idle";
   } else if (cmd) {
-    const name = ["starting", "running", "stylus_stale", "robot_stale", "resuming", "fault", "stopping"][cmd.status] || "unknown";
+    const name = ["starting", "running", "stylus_stale", "robot_stale", "resuming", "fault", "stopping", "disengaged"][cmd.status] || "unknown";
     st.textContent = name.replace("_", " ");
     st.className = STATUS_CLASS[name] || "idle";
+  }
+  if (f.stylus) {
+    const e = ENGAGEMENT[f.stylus.engagement] || "unknown";
+    const h = $("hand");
+    h.textContent = HAND_TEXT[e] || e;
+    h.className = HAND_CLASS[e] || "idle";
+    h.dataset.engagement = e;
   }
   // a real robot: whether a guard node on its computer relays the base twist (GUARDED, bit 7);
   // the simulator has none to report (SIMULATED, bit 4)

@@ -1,0 +1,719 @@
+//! Presence and engagement: whether a hand holds the stylus, and whether the robot may follow
+//! it ([`Engagement`]). The same on every device backend; one call per tick, pure, no
+//! allocation. teleopd holds the robot in every state but `Engaged`.
+//!
+//! * *Docked*: the stylus rests in its inkwell (`HD_CURRENT_INKWELL_SWITCH`, debounced; a
+//!   device without the switch never docks).
+//! * *Released*: no hand. Either a configured deadman button is not held, or the presence
+//!   detector saw the stylus move as a free one does.
+//! * *AwaitNeutral*: a hand holds the stylus, but it has not been at neutral (|P_m,xy| within
+//!   `neutral_radius_m`) since it was taken up, docked, released or clutched. The robot starts
+//!   only from neutral, so neither the base nor the arm jumps.
+//! * *Engaged*: the robot follows.
+//! * *Clutched*: a configured clutch button is held: the stylus moves, the robot holds
+//!   (indexing). Letting go of it leads through neutral like any other re-engagement, and teleopd
+//!   re-anchors the arm mapping then, so the arm takes up from where it stopped.
+//!
+//! The presence detector (choice). A stylus nobody holds is the device alone: its tip obeys
+//! m·a = F + W, the rendered force F plus the arm's unbalanced weight W (straight down), for a
+//! tip mass m ([`PresenceParams::free_tip_mass_kg`], [`PresenceParams::free_tip_weight_n`]). A
+//! held stylus is the device plus a hand: the hand carries the weight and its mass and grip soak
+//! up the force, so the tip accelerates far less than (F + W)/m, and hardly ever along it. The
+//! detector measures the tip's acceleration (a second difference of P_m over
+//! `accel_span_ms`, about the window's middle) and calls the hand gone when, for `confirm_ms`
+//! running, it is within `release_tolerance` of the free prediction (averaged over the same
+//! window). Its delay is about 2 spans plus the confirmation: 12 ms at the defaults. It has no
+//! verdict where the test has no power: a predicted acceleration below `min_free_accel` (a
+//! balanced arm under no force), or a tip at a joint limit (it cannot fall, whoever holds it).
+//! It is latched: a released stylus counts as taken up again only once it has come to rest and
+//! then been moved `regrab_mm` from where it lay, which nothing but a hand does.
+//!
+//! What it cannot see: a stylus let go where it cannot move (resting on its limits or on the
+//! desk) under a force too small to move it stays "held" until a hand moves it; then it must
+//! pass through neutral before anything moves. For a certain stop, configure a deadman button or
+//! use the inkwell. The Omni's free tip mass and unbalanced weight are estimates (no data sheet
+//! gives them; see SPEC): measure them on the device by letting it drop, and set them here.
+
+use serde::{Deserialize, Serialize};
+use shm_types::{buttons, ConfigError, Engagement};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::Arc;
+
+/// The engagement as the device's user sees it (the view's and the demo's status): shared,
+/// lock-free, so the simulated operator in the same process can look at it from the loop.
+#[derive(Debug, Clone, Default)]
+pub struct Indicator(Arc<AtomicU32>);
+
+impl Indicator {
+    pub fn set(&self, e: Engagement) {
+        self.0.store(e as u32, Ordering::Relaxed);
+    }
+
+    pub fn get(&self) -> Engagement {
+        Engagement::from_u32(self.0.load(Ordering::Relaxed)).unwrap_or(Engagement::Released)
+    }
+}
+
+/// Which stylus button a role takes (the button then no longer acts as a mode or gripper button).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ButtonRole {
+    None,
+    First,
+    Second,
+}
+
+impl ButtonRole {
+    pub fn bit(self) -> u32 {
+        match self {
+            ButtonRole::None => 0,
+            ButtonRole::First => buttons::FIRST,
+            ButtonRole::Second => buttons::SECOND,
+        }
+    }
+}
+
+/// `[haptic.engage.presence]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PresenceParams {
+    /// run the detector (off: a hand is assumed whenever the stylus is out of its inkwell)
+    pub enabled: bool,
+    /// m: the free stylus's apparent mass at the tip, kg
+    pub free_tip_mass_kg: f64,
+    /// |W|: the free arm's unbalanced weight at the tip (pulls it down), N
+    pub free_tip_weight_n: f64,
+    /// the free arm's friction seen at the tip, N·s/m
+    pub free_tip_damping_n_s_per_m: f64,
+    /// the span of the second difference that measures the acceleration, ms
+    pub accel_span_ms: f64,
+    /// the measured acceleration must be within this fraction of |(F + W)/m| of it
+    pub release_tolerance: f64,
+    /// and within this much of it, m/s²: a held stylus's weight is carried by the hand, so a
+    /// free one differs from it by W/m straight down whatever the force does
+    pub release_tolerance_abs: f64,
+    /// below this |(F + W)/m|, m/s², the test has no power: no verdict
+    pub min_free_accel: f64,
+    /// the free motion must hold this long, ms
+    pub confirm_ms: f64,
+    /// a released stylus, at rest, counts as taken up once moved this far, mm
+    pub regrab_mm: f64,
+}
+
+impl Default for PresenceParams {
+    fn default() -> Self {
+        // (choice) m = 0.1 kg is the passivity bound's tip-mass estimate; W = 0.45 N (46 g at
+        // the tip) is an estimate of what the Omni's counterweight leaves unbalanced. A 3 ms
+        // span keeps the estimate's delay short; 50 % tolerance and 6 ms of confirmation keep a
+        // held stylus's strokes from passing (measured on the operator population, SPEC).
+        Self {
+            enabled: true,
+            free_tip_mass_kg: OMNI_FREE_TIP_MASS_KG,
+            free_tip_weight_n: OMNI_FREE_TIP_WEIGHT_N,
+            free_tip_damping_n_s_per_m: OMNI_FREE_TIP_DAMPING,
+            accel_span_ms: 3.0,
+            release_tolerance: 0.5,
+            release_tolerance_abs: 1.5,
+            min_free_accel: 1.5,
+            confirm_ms: 6.0,
+            regrab_mm: 3.0,
+        }
+    }
+}
+
+/// The Omni's free stylus, apparent mass at the tip, kg (an estimate; the mock device falls
+/// with it).
+pub const OMNI_FREE_TIP_MASS_KG: f64 = 0.1;
+/// The Omni's unbalanced weight at the tip, N (an estimate; the mock device falls with it).
+pub const OMNI_FREE_TIP_WEIGHT_N: f64 = 0.45;
+/// The Omni's joint friction seen at the tip, N·s/m (an estimate; the mock's joints have it
+/// about the workspace centre).
+pub const OMNI_FREE_TIP_DAMPING: f64 = 0.5;
+
+/// `[haptic.engage]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngageParams {
+    /// |P_m,xy| at or below this counts as neutral, m
+    pub neutral_radius_m: f64,
+    /// a button that must be held for the robot to move (none: no deadman)
+    pub deadman: ButtonRole,
+    /// a button that, held, lets the stylus move without the robot (none: no clutch)
+    pub clutch: ButtonRole,
+    /// the inkwell switch must hold a new value this long to count, ms
+    pub switch_debounce_ms: f64,
+    pub presence: PresenceParams,
+}
+
+impl Default for EngageParams {
+    fn default() -> Self {
+        // (choice) 4 mm: within it the base's command is at most k_b·4 mm (6 mm/s at the
+        // default k_v = 1.5 /s), a creep, not a start.
+        Self { neutral_radius_m: 0.004, deadman: ButtonRole::None, clutch: ButtonRole::None, switch_debounce_ms: 20.0, presence: PresenceParams::default() }
+    }
+}
+
+impl EngageParams {
+    pub fn validate(&self, key_prefix: &str) -> Result<(), ConfigError> {
+        let p = &self.presence;
+        for (name, v, lo, hi, unit) in [
+            ("neutral_radius_m", self.neutral_radius_m, 0.0005, 0.03, "m"),
+            ("switch_debounce_ms", self.switch_debounce_ms, 0.0, 500.0, "ms"),
+            ("presence.free_tip_mass_kg", p.free_tip_mass_kg, 0.005, 5.0, "kg"),
+            ("presence.free_tip_weight_n", p.free_tip_weight_n, 0.0, 5.0, "N"),
+            ("presence.free_tip_damping_n_s_per_m", p.free_tip_damping_n_s_per_m, 0.0, 10.0, "N·s/m"),
+            ("presence.accel_span_ms", p.accel_span_ms, 1.0, MAX_SPAN as f64 / 2.0, "ms"),
+            ("presence.release_tolerance", p.release_tolerance, 0.05, 0.95, ""),
+            ("presence.release_tolerance_abs", p.release_tolerance_abs, 0.1, 50.0, "m/s²"),
+            ("presence.min_free_accel", p.min_free_accel, 0.1, 100.0, "m/s²"),
+            ("presence.confirm_ms", p.confirm_ms, 1.0, 200.0, "ms"),
+            ("presence.regrab_mm", p.regrab_mm, 0.5, 50.0, "mm"),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(ConfigError::new(format!("{key_prefix}.{name}"), format!("must be within {lo}..{hi} {unit} (got {v})")));
+            }
+        }
+        if self.deadman != ButtonRole::None && self.deadman == self.clutch {
+            return Err(ConfigError::new(format!("{key_prefix}.clutch"), "cannot be the same button as the deadman"));
+        }
+        Ok(())
+    }
+
+    /// The buttons the engagement takes from the mapping.
+    pub fn taken_buttons(&self) -> u32 {
+        self.deadman.bit() | self.clutch.bit()
+    }
+}
+
+/// Ticks the acceleration span may reach (the history is preallocated for it).
+const MAX_SPAN: usize = 32;
+const HISTORY: usize = 2 * MAX_SPAN + 1;
+/// Slower than this the stylus is at rest, m/s.
+const REST_SPEED: f64 = 0.01;
+/// A released stylus must lie still this long before a move counts as a hand's, ms.
+const REST_MS: f64 = 100.0;
+/// Energy a released stylus may seem to gain without a hand (the estimate's rotor inertia and
+/// the motion still under way when the force went), J: 0.5 mJ, 0.1 m/s at 0.1 kg.
+const REGRAB_SLACK_J: f64 = 5e-4;
+/// How long a suspected release is checked with the force off, ms.
+const CHECK_MS: f64 = 40.0;
+/// Consecutive ticks unlike a free stylus that refute a suspected release.
+const CHECK_MISSES: u32 = 4;
+
+/// What the presence detector thinks of the hand.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HandSeen {
+    Present,
+    /// the stylus moved as a free one does: the force is off and the robot holds while the
+    /// detector checks (`ticks` so far, `misses` in a row unlike a free stylus)
+    Checking {
+        ticks: u32,
+        misses: u32,
+    },
+    Absent,
+}
+
+/// What the engagement has counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EngageCounters {
+    /// times the stylus moved as if let go (the force went off to check)
+    pub suspected: u64,
+    /// suspicions the check refuted (the hand was there: false alarms caught)
+    pub refuted: u64,
+    /// times the presence detector found the hand gone
+    pub presence_lost: u64,
+    /// times a released stylus was taken up again
+    pub regrabs: u64,
+    /// times the robot was engaged (from neutral)
+    pub engagements: u64,
+    /// inkwell switch changes that did not last the debounce time
+    pub switch_flaps: u64,
+    /// ticks whose position was not finite (the detector skips them)
+    pub nonfinite: u64,
+}
+
+/// The presence detector ([module docs](self)).
+#[derive(Debug, Clone)]
+pub struct Presence {
+    p: PresenceParams,
+    span: usize,
+    confirm: u32,
+    /// the last positions (m) and the forces rendered over the tick after each (N), a ring
+    pos: [[f64; 3]; HISTORY],
+    force: [[f64; 3]; HISTORY],
+    head: usize,
+    len: usize,
+    /// consecutive ticks that moved as a free stylus does
+    free_ticks: u32,
+    /// released: the lowest energy ½·m·v² + W·z seen since, J
+    lowest_energy: Option<f64>,
+    check_ticks: u32,
+    hand: HandSeen,
+    /// released: where the stylus lies (once it has lain still long enough), and for how long
+    /// it has been still, ticks
+    rest: Option<[f64; 3]>,
+    still_ticks: u32,
+    tick_ms: f64,
+}
+
+impl Presence {
+    pub fn new(p: &PresenceParams, tick_ms: f64) -> Self {
+        let span = ((p.accel_span_ms / tick_ms).round() as usize).clamp(1, MAX_SPAN);
+        let confirm = ((p.confirm_ms / tick_ms).round() as u32).max(1);
+        Self {
+            p: p.clone(),
+            span,
+            confirm,
+            pos: [[0.0; 3]; HISTORY],
+            force: [[0.0; 3]; HISTORY],
+            head: 0,
+            len: 0,
+            free_ticks: 0,
+            lowest_energy: None,
+            hand: HandSeen::Present,
+            check_ticks: ((CHECK_MS / tick_ms).round() as u32).max(1),
+            rest: None,
+            still_ticks: 0,
+            tick_ms,
+        }
+    }
+
+    /// What the detector thinks of the hand, as of the last tick.
+    pub fn hand(&self) -> HandSeen {
+        self.hand
+    }
+
+    fn back(&self, k: usize) -> usize {
+        (self.head + HISTORY - 1 - k) % HISTORY
+    }
+
+    /// Forgets the history (after a bad sample or a stall): no verdict until it refills.
+    pub fn forget(&mut self) {
+        self.len = 0;
+        self.free_ticks = 0;
+    }
+
+    /// One tick: the tip P_m (m), the force rendered over the last tick (N), whether the tip is
+    /// at a joint limit. Returns true on the tick the hand is found gone or back.
+    pub fn tick(&mut self, p_m: [f64; 3], last_force: [f64; 3], at_limit: bool, counters: &mut EngageCounters) -> bool {
+        if !p_m.iter().chain(last_force.iter()).all(|v| v.is_finite()) {
+            counters.nonfinite += 1;
+            self.forget();
+            return false;
+        }
+        // the force rendered over the tick that ended here belongs to the previous position
+        if self.len > 0 {
+            let prev = self.back(0);
+            self.force[prev] = last_force;
+        }
+        self.pos[self.head] = p_m;
+        self.head = (self.head + 1) % HISTORY;
+        self.len = (self.len + 1).min(HISTORY);
+        if !self.p.enabled {
+            return false;
+        }
+        let h = self.span;
+        if self.len < 2 * h + 1 {
+            return false;
+        }
+        let dt = h as f64 * self.tick_ms * 1e-3;
+        let (x0, x1, x2) = (self.pos[self.back(2 * h)], self.pos[self.back(h)], self.pos[self.back(0)]);
+        let a: [f64; 3] = std::array::from_fn(|i| (x2[i] - 2.0 * x1[i] + x0[i]) / (dt * dt));
+        let v: [f64; 3] = std::array::from_fn(|i| (x2[i] - x0[i]) / (2.0 * dt));
+        let speed = norm(std::array::from_fn(|i| (x2[i] - x1[i]) / dt));
+        // the free stylus over the window: the mean force (its ticks 1..2h, each force acting
+        // after its position), the weight, and the device's own friction at the window's speed
+        let mut f = [0.0; 3];
+        for k in 1..=2 * h {
+            let fk = self.force[self.back(k)];
+            for i in 0..3 {
+                f[i] += fk[i] / (2 * h) as f64;
+            }
+        }
+        let (m, b) = (self.p.free_tip_mass_kg, self.p.free_tip_damping_n_s_per_m);
+        let free: [f64; 3] = std::array::from_fn(|i| (f[i] - b * v[i] - if i == 2 { self.p.free_tip_weight_n } else { 0.0 }) / m);
+        let free_n = norm(free);
+        let off = norm(std::array::from_fn(|i| a[i] - free[i]));
+        let tol = self.p.release_tolerance_abs.min(self.p.release_tolerance * free_n);
+        let powered = !at_limit && free_n >= self.p.min_free_accel;
+        match self.hand {
+            HandSeen::Present => {
+                self.free_ticks = if powered && off <= tol { self.free_ticks + 1 } else { 0 };
+                if self.free_ticks >= self.confirm {
+                    self.hand = HandSeen::Checking { ticks: 0, misses: 0 };
+                    counters.suspected += 1;
+                    return true;
+                }
+                return false;
+            }
+            HandSeen::Checking { ticks, misses } => {
+                // the force is off now: a free stylus falls on, a held one does not; the first
+                // 2h + 2 ticks still see the force going
+                let settled = ticks > 2 * h as u32 + 2;
+                let misses = if settled && powered && off > tol { misses + 1 } else { 0 };
+                if misses >= CHECK_MISSES {
+                    self.hand = HandSeen::Present;
+                    self.free_ticks = 0;
+                    counters.refuted += 1;
+                    return true;
+                }
+                if ticks + 1 >= self.check_ticks {
+                    self.hand = HandSeen::Absent;
+                    (self.rest, self.still_ticks, self.lowest_energy) = (None, 0, None);
+                    counters.presence_lost += 1;
+                    return true;
+                }
+                self.hand = HandSeen::Checking { ticks: ticks + 1, misses };
+                return false;
+            }
+            HandSeen::Absent => {}
+        }
+        // released, the force off: the stylus's energy ½·m·v² + W·z can only fall (friction,
+        // its limits), so a rise is a hand's work; or a hand moves it from where it came to rest
+        let energy = 0.5 * m * norm(v).powi(2) + self.p.free_tip_weight_n * p_m[2];
+        let lowest = self.lowest_energy.get_or_insert(energy);
+        *lowest = lowest.min(energy);
+        let lifted = energy - *lowest > self.p.free_tip_weight_n * self.p.regrab_mm * 1e-3 + REGRAB_SLACK_J;
+        if speed < REST_SPEED {
+            // at rest (a slow creep moves the rest point with it)
+            self.still_ticks = self.still_ticks.saturating_add(1);
+            if self.still_ticks as f64 * self.tick_ms >= REST_MS {
+                self.rest = Some(p_m);
+            }
+        } else {
+            self.still_ticks = 0;
+        }
+        let moved = self.rest.is_some_and(|r| norm(std::array::from_fn(|i| p_m[i] - r[i])) * 1e3 >= self.p.regrab_mm);
+        if moved || lifted {
+            self.hand = HandSeen::Present;
+            self.free_ticks = 0;
+            counters.regrabs += 1;
+            return true;
+        }
+        false
+    }
+}
+
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// A two-state input (the inkwell switch) that takes a new value only after it held for the
+/// debounce time; a change that reverts sooner is a flap, counted.
+#[derive(Debug, Clone, Copy)]
+struct Switch {
+    state: bool,
+    pending_ticks: u32,
+    need: u32,
+}
+
+impl Switch {
+    fn update(&mut self, raw: bool, flaps: &mut u64) -> bool {
+        if raw == self.state {
+            if self.pending_ticks > 0 {
+                *flaps += 1;
+            }
+            self.pending_ticks = 0;
+        } else {
+            self.pending_ticks += 1;
+            if self.pending_ticks >= self.need {
+                self.state = raw;
+                self.pending_ticks = 0;
+            }
+        }
+        self.state
+    }
+}
+
+/// What one tick of the engagement reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EngageInput {
+    /// the inkwell switch (true: the stylus rests in it), None on a device without one
+    pub docked: Option<bool>,
+    /// the debounced buttons
+    pub buttons: u32,
+    /// P_m, m
+    pub p_m: [f64; 3],
+    /// the force rendered over the last tick, N
+    pub last_force: [f64; 3],
+    /// the tip is at a joint limit
+    pub at_limit: bool,
+}
+
+/// The engagement state machine ([module docs](self)).
+#[derive(Debug, Clone)]
+pub struct Engage {
+    params: EngageParams,
+    presence: Presence,
+    inkwell: Switch,
+    state: Engagement,
+    /// the state a suspected release interrupted
+    before_check: Engagement,
+    pub counters: EngageCounters,
+}
+
+impl Engage {
+    /// `params` validated; `tick_ms` the device's period.
+    pub fn new(params: &EngageParams, tick_ms: f64) -> Self {
+        let need = ((params.switch_debounce_ms / tick_ms).round() as u32).max(1);
+        Self {
+            params: params.clone(),
+            presence: Presence::new(&params.presence, tick_ms),
+            inkwell: Switch { state: false, pending_ticks: 0, need },
+            // the robot waits for neutral from the start, wherever the stylus rests
+            state: Engagement::AwaitNeutral,
+            before_check: Engagement::AwaitNeutral,
+            counters: EngageCounters::default(),
+        }
+    }
+
+    pub fn state(&self) -> Engagement {
+        self.state
+    }
+
+    /// Whether the presence detector thinks a hand holds the stylus.
+    pub fn hand_present(&self) -> bool {
+        self.presence.hand() == HandSeen::Present
+    }
+
+    /// The buttons the mapping may see: the deadman's and the clutch's are taken.
+    pub fn mapping_buttons(&self, debounced: u32) -> u32 {
+        debounced & !self.params.taken_buttons()
+    }
+
+    /// After a stall or a bad reading: the detector starts its history again.
+    pub fn forget(&mut self) {
+        self.presence.forget();
+    }
+
+    /// One tick; returns the new state.
+    pub fn tick(&mut self, i: &EngageInput) -> Engagement {
+        let docked = i.docked.is_some_and(|raw| self.inkwell.update(raw, &mut self.counters.switch_flaps));
+        self.presence.tick(i.p_m, i.last_force, i.at_limit || docked, &mut self.counters);
+        let p = &self.params;
+        let deadman_held = p.deadman == ButtonRole::None || i.buttons & p.deadman.bit() != 0;
+        let clutch_held = p.clutch != ButtonRole::None && i.buttons & p.clutch.bit() != 0;
+        let at_neutral = i.p_m[0].hypot(i.p_m[1]) <= p.neutral_radius_m;
+        use Engagement::*;
+        let next = if docked {
+            Docked
+        } else if !deadman_held || self.presence.hand() == HandSeen::Absent {
+            Released
+        } else if matches!(self.presence.hand(), HandSeen::Checking { .. }) {
+            if self.state != Checking {
+                self.before_check = self.state;
+            }
+            Checking
+        } else if clutch_held {
+            Clutched
+        } else {
+            match self.state {
+                // a refuted suspicion gives the robot back as it was
+                Engaged => Engaged,
+                Checking if self.before_check == Engaged => Engaged,
+                _ if at_neutral => Engaged,
+                _ => AwaitNeutral,
+            }
+        };
+        if next == Engaged && !matches!(self.state, Engaged | Checking) {
+            self.counters.engagements += 1;
+        }
+        self.state = next;
+        next
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TICK_MS: f64 = 1.0;
+
+    fn input(p_m: [f64; 3]) -> EngageInput {
+        EngageInput { docked: None, buttons: 0, p_m, last_force: [0.0; 3], at_limit: false }
+    }
+
+    /// A free tip from `p0` under the weight and `f`, m·a = F + W (semi-implicit Euler, 1 ms).
+    fn fall(p0: [f64; 3], f: [f64; 3], ticks: usize) -> Vec<[f64; 3]> {
+        let (m, w) = (OMNI_FREE_TIP_MASS_KG, OMNI_FREE_TIP_WEIGHT_N);
+        let (mut p, mut v) = (p0, [0.0; 3]);
+        let dt = 1e-3;
+        (0..ticks)
+            .map(|_| {
+                let a = [f[0] / m, f[1] / m, (f[2] - w) / m];
+                for i in 0..3 {
+                    v[i] += a[i] * dt;
+                    p[i] += v[i] * dt;
+                }
+                p
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_robot_waits_for_neutral_from_the_start_and_from_a_regrab() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        // held 30 mm forward: the stack comes up and nothing moves
+        for _ in 0..500 {
+            assert_eq!(e.tick(&input([0.03, 0.0, 0.0])), Engagement::AwaitNeutral);
+        }
+        // through neutral (z does not matter): engaged, and it stays so away from neutral
+        assert_eq!(e.tick(&input([0.002, 0.002, 0.02])), Engagement::Engaged);
+        assert_eq!(e.tick(&input([0.03, 0.0, 0.02])), Engagement::Engaged);
+        assert_eq!(e.counters.engagements, 1);
+        assert_eq!(e.counters.presence_lost, 0, "a held stylus that moves slowly is held");
+    }
+
+    #[test]
+    fn a_falling_stylus_is_found_released_within_its_delay_and_a_held_one_is_not() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let start = [0.0, 0.0, 0.0];
+        for _ in 0..50 {
+            e.tick(&input(start));
+        }
+        assert_eq!(e.state(), Engagement::Engaged);
+        let path = fall(start, [0.0; 3], 200);
+        let states: Vec<Engagement> = path.iter().map(|p| e.tick(&input(*p))).collect();
+        // suspected (the robot holds, the force goes off) after at most two spans (3 ms each)
+        // plus 6 ms of confirmation (the windows that straddle the onset already look free
+        // enough), released once the check has seen it fall on
+        let suspected = states.iter().position(|s| *s == Engagement::Checking).expect("the fall is suspected");
+        assert!((5..=13).contains(&suspected), "suspected after {suspected} ticks");
+        let found = states.iter().position(|s| *s == Engagement::Released).expect("the fall is found");
+        assert!(found <= suspected + 41, "released {found} ticks in");
+        assert!(states[suspected..].iter().all(|s| *s != Engagement::Engaged));
+        assert_eq!((e.counters.suspected, e.counters.presence_lost, e.counters.refuted), (1, 1, 0));
+        // a rendered force adds to the free motion, and is predicted
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        for _ in 0..50 {
+            e.tick(&input(start));
+        }
+        let f = [0.8, 0.0, 0.0];
+        let path = fall(start, f, 200);
+        let found = path.iter().position(|p| e.tick(&EngageInput { last_force: f, ..input(*p) }) == Engagement::Checking);
+        assert!(found.is_some_and(|k| k <= 14), "{found:?}");
+        // the same force on a held stylus (a hand of 0.5 kg carries the weight): no release
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let (mut p, mut v) = (start, 0.0);
+        for _ in 0..1000 {
+            v += f[0] / 0.6 * 1e-3;
+            p[0] += v * 1e-3;
+            assert_eq!(e.tick(&EngageInput { last_force: f, ..input(p) }), Engagement::Engaged);
+        }
+    }
+
+    #[test]
+    fn a_hand_that_only_looked_gone_is_found_by_the_check_and_the_robot_is_given_back() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        for _ in 0..50 {
+            e.tick(&input([0.0; 3]));
+        }
+        // 15 ms that move exactly as a free stylus would (a stroke down at W/m) ...
+        let path = fall([0.0; 3], [0.0; 3], 15);
+        let mut states: Vec<Engagement> = path.iter().map(|p| e.tick(&input(*p))).collect();
+        assert!(states.contains(&Engagement::Checking));
+        // ... then the hand stops it: with the force off a free stylus would fall on; this one
+        // stays, so the check refutes the release and the robot follows again, no neutral needed
+        let stop = path[path.len() - 1];
+        states.extend((0..40).map(|_| e.tick(&input(stop))));
+        assert_eq!(*states.last().unwrap(), Engagement::Engaged);
+        assert!(!states.contains(&Engagement::Released));
+        assert_eq!((e.counters.suspected, e.counters.refuted, e.counters.presence_lost), (1, 1, 0));
+    }
+
+    #[test]
+    fn a_released_stylus_stays_released_until_a_hand_moves_it_and_then_waits_for_neutral() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        // engaged at neutral, then held 20 mm forward, and let go there
+        e.tick(&input([0.0; 3]));
+        for k in 0..200 {
+            e.tick(&input([0.02 * k as f64 / 199.0, 0.0, 0.0]));
+        }
+        assert_eq!(e.state(), Engagement::Engaged);
+        let mut last = [0.0; 3];
+        for p in fall([0.02, 0.0, 0.0], [0.0; 3], 60) {
+            e.tick(&input(p));
+            last = p;
+        }
+        assert_eq!(e.state(), Engagement::Released);
+        // it lies on its limit: still, for a long time
+        for _ in 0..2000 {
+            assert_eq!(e.tick(&EngageInput { at_limit: true, ..input(last) }), Engagement::Released);
+        }
+        // a hand lifts it 5 mm: held again, but 8 mm below and 20 mm out of neutral
+        let mut p = last;
+        let mut state = Engagement::Released;
+        for k in 0..50 {
+            p = [last[0], last[1] + 0.005 * k as f64 / 50.0, last[2] + 0.005 * k as f64 / 50.0];
+            state = e.tick(&input(p));
+        }
+        assert_eq!(state, Engagement::AwaitNeutral);
+        assert_eq!(e.counters.regrabs, 1);
+        for k in 0..50 {
+            let s = 1.0 - k as f64 / 49.0;
+            state = e.tick(&input([p[0] * s, p[1] * s, p[2]]));
+        }
+        assert_eq!(state, Engagement::Engaged);
+    }
+
+    #[test]
+    fn the_inkwell_docks_after_its_debounce_and_a_bouncing_switch_only_counts_flaps() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let at = |docked| EngageInput { docked: Some(docked), ..input([0.0; 3]) };
+        e.tick(&at(false));
+        assert_eq!(e.state(), Engagement::Engaged);
+        // bounce: 5 ms on, 5 ms off, for 200 ms: never docked, the robot never stopped either
+        for k in 0..200 {
+            assert_eq!(e.tick(&at((k / 5) % 2 == 0)), Engagement::Engaged);
+        }
+        assert!(e.counters.switch_flaps >= 19, "{:?}", e.counters);
+        for _ in 0..25 {
+            e.tick(&at(true));
+        }
+        assert_eq!(e.state(), Engagement::Docked);
+        // out of the inkwell (at its pose, far from neutral): not before neutral
+        for _ in 0..25 {
+            e.tick(&EngageInput { docked: Some(false), ..input([-0.05, 0.0, -0.1]) });
+        }
+        assert_eq!(e.state(), Engagement::AwaitNeutral);
+    }
+
+    #[test]
+    fn a_deadman_must_be_held_and_a_clutch_holds_the_robot_and_leads_back_through_neutral() {
+        let p = EngageParams { deadman: ButtonRole::First, clutch: ButtonRole::Second, ..Default::default() };
+        let mut e = Engage::new(&p, TICK_MS);
+        let with = |b, p_m| EngageInput { buttons: b, ..input(p_m) };
+        assert_eq!(e.tick(&with(0, [0.0; 3])), Engagement::Released);
+        assert_eq!(e.tick(&with(buttons::FIRST, [0.0; 3])), Engagement::Engaged);
+        assert_eq!(e.mapping_buttons(buttons::ALL), 0, "both buttons are taken");
+        let both = buttons::FIRST | buttons::SECOND;
+        assert_eq!(e.tick(&with(both, [0.03, 0.0, 0.0])), Engagement::Clutched);
+        assert_eq!(e.tick(&with(buttons::FIRST, [0.03, 0.0, 0.0])), Engagement::AwaitNeutral);
+        assert_eq!(e.tick(&with(buttons::FIRST, [0.0, 0.001, 0.0])), Engagement::Engaged);
+        assert_eq!(e.tick(&with(0, [0.0; 3])), Engagement::Released);
+    }
+
+    #[test]
+    fn bad_samples_are_counted_and_give_no_verdict() {
+        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        for k in 0..100 {
+            let p = if k % 3 == 0 { [f64::NAN, 0.0, 0.0] } else { [0.0, 0.0, -0.1 * k as f64] };
+            e.tick(&input(p));
+        }
+        assert!(e.counters.nonfinite >= 33);
+        assert!(e.hand_present());
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let mut p = EngageParams { neutral_radius_m: f64::NAN, ..Default::default() };
+        assert_eq!(p.validate("haptic.engage").unwrap_err().key, "haptic.engage.neutral_radius_m");
+        p = EngageParams { clutch: ButtonRole::First, deadman: ButtonRole::First, ..Default::default() };
+        assert_eq!(p.validate("haptic.engage").unwrap_err().key, "haptic.engage.clutch");
+        p = EngageParams::default();
+        p.presence.accel_span_ms = 40.0;
+        assert_eq!(p.validate("haptic.engage").unwrap_err().key, "haptic.engage.presence.accel_span_ms");
+        assert!(EngageParams::default().validate("haptic.engage").is_ok());
+    }
+}
