@@ -34,6 +34,8 @@
 //! use the inkwell. The Omni's free tip mass and unbalanced weight are estimates (no data sheet
 //! gives them; see SPEC): measure them on the device by letting it drop, and set them here.
 
+use crate::kinematics::{self, OmniParams};
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use shm_types::{buttons, ConfigError, Engagement};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -121,6 +123,53 @@ impl Default for PresenceParams {
     }
 }
 
+/// The arm alone, as the detector models it and the mock device moves it (choice: a point mass
+/// at the tip on the Omni's kinematics, plus each joint's rotor inertia and viscous friction):
+/// M(q)·q̈ = Jᵀ·(F + W) − b_j·q̇, with M = m·JᵀJ + I_r.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FreeArm {
+    /// m, kg
+    pub tip_mass_kg: f64,
+    /// |W|, N (down)
+    pub tip_weight_n: f64,
+    /// b_j, N·m·s/rad
+    pub joint_friction: f64,
+    /// I_r, kg·m²
+    pub rotor_inertia: f64,
+}
+
+/// The lever that turns a tip damping into a joint friction (b_j = b·l²): about the Omni's
+/// link length from the workspace centre, m.
+const FRICTION_LEVER_M: f64 = 0.14;
+/// Each joint's reflected rotor inertia, kg·m² (an estimate: small beside m·l² ≈ 1.8e-3).
+pub const OMNI_ROTOR_INERTIA: f64 = 5e-5;
+
+impl FreeArm {
+    /// The Omni's, from our estimates.
+    pub const OMNI: FreeArm = FreeArm {
+        tip_mass_kg: OMNI_FREE_TIP_MASS_KG,
+        tip_weight_n: OMNI_FREE_TIP_WEIGHT_N,
+        joint_friction: OMNI_FREE_TIP_DAMPING * FRICTION_LEVER_M * FRICTION_LEVER_M,
+        rotor_inertia: OMNI_ROTOR_INERTIA,
+    };
+
+    fn of(p: &PresenceParams) -> Self {
+        FreeArm {
+            tip_mass_kg: p.free_tip_mass_kg,
+            tip_weight_n: p.free_tip_weight_n,
+            joint_friction: p.free_tip_damping_n_s_per_m * FRICTION_LEVER_M * FRICTION_LEVER_M,
+            rotor_inertia: OMNI_ROTOR_INERTIA,
+        }
+    }
+
+    /// M(q) and the torque Jᵀ·(F + W) − b_j·q̇, for the Jacobian `jac` at q.
+    pub fn dynamics(&self, jac: &Matrix3<f64>, qd: &Vector3<f64>, f: &Vector3<f64>) -> (Matrix3<f64>, Vector3<f64>) {
+        let m = jac.transpose() * jac * self.tip_mass_kg + Matrix3::identity() * self.rotor_inertia;
+        let w = Vector3::new(0.0, 0.0, -self.tip_weight_n);
+        (m, jac.transpose() * (f + w) - qd * self.joint_friction)
+    }
+}
+
 /// The Omni's free stylus, apparent mass at the tip, kg (an estimate; the mock device falls
 /// with it).
 pub const OMNI_FREE_TIP_MASS_KG: f64 = 0.1;
@@ -195,8 +244,11 @@ const REST_MS: f64 = 100.0;
 /// Energy a released stylus may seem to gain without a hand (the estimate's rotor inertia and
 /// the motion still under way when the force went), J: 0.5 mJ, 0.1 m/s at 0.1 kg.
 const REGRAB_SLACK_J: f64 = 5e-4;
-/// How long a suspected release is checked with the force off, ms.
-const CHECK_MS: f64 = 40.0;
+/// How long a suspected release is checked with the force off, ms (choice): longer than a
+/// hand's stroke keeps a near-constant acceleration (a minimum-jerk stroke of 10 cm, the most
+/// the Omni's workspace allows, stays within 1.5 m/s² of a 4.5 m/s² peak for under 100 ms),
+/// which matters where there is no force to take off (the cases without force feedback).
+const CHECK_MS: f64 = 120.0;
 /// Consecutive ticks unlike a free stylus that refute a suspected release.
 const CHECK_MISSES: u32 = 4;
 
@@ -241,7 +293,10 @@ pub struct Presence {
     confirm: u32,
     /// the last positions (m) and the forces rendered over the tick after each (N), a ring
     pos: [[f64; 3]; HISTORY],
+    joints: [[f64; 3]; HISTORY],
     force: [[f64; 3]; HISTORY],
+    omni: OmniParams,
+    arm: FreeArm,
     head: usize,
     len: usize,
     /// consecutive ticks that moved as a free stylus does
@@ -258,7 +313,7 @@ pub struct Presence {
 }
 
 impl Presence {
-    pub fn new(p: &PresenceParams, tick_ms: f64) -> Self {
+    pub fn new(p: &PresenceParams, tick_ms: f64, omni: &OmniParams) -> Self {
         let span = ((p.accel_span_ms / tick_ms).round() as usize).clamp(1, MAX_SPAN);
         let confirm = ((p.confirm_ms / tick_ms).round() as u32).max(1);
         Self {
@@ -266,7 +321,10 @@ impl Presence {
             span,
             confirm,
             pos: [[0.0; 3]; HISTORY],
+            joints: [[0.0; 3]; HISTORY],
             force: [[0.0; 3]; HISTORY],
+            omni: omni.clone(),
+            arm: FreeArm::of(p),
             head: 0,
             len: 0,
             free_ticks: 0,
@@ -296,8 +354,8 @@ impl Presence {
 
     /// One tick: the tip P_m (m), the force rendered over the last tick (N), whether the tip is
     /// at a joint limit. Returns true on the tick the hand is found gone or back.
-    pub fn tick(&mut self, p_m: [f64; 3], last_force: [f64; 3], at_limit: bool, counters: &mut EngageCounters) -> bool {
-        if !p_m.iter().chain(last_force.iter()).all(|v| v.is_finite()) {
+    pub fn tick(&mut self, p_m: [f64; 3], joints: [f64; 3], last_force: [f64; 3], at_limit: bool, counters: &mut EngageCounters) -> bool {
+        if !p_m.iter().chain(&joints).chain(&last_force).all(|v| v.is_finite()) {
             counters.nonfinite += 1;
             self.forget();
             return false;
@@ -308,6 +366,7 @@ impl Presence {
             self.force[prev] = last_force;
         }
         self.pos[self.head] = p_m;
+        self.joints[self.head] = joints;
         self.head = (self.head + 1) % HISTORY;
         self.len = (self.len + 1).min(HISTORY);
         if !self.p.enabled {
@@ -319,22 +378,24 @@ impl Presence {
         }
         let dt = h as f64 * self.tick_ms * 1e-3;
         let (x0, x1, x2) = (self.pos[self.back(2 * h)], self.pos[self.back(h)], self.pos[self.back(0)]);
-        let a: [f64; 3] = std::array::from_fn(|i| (x2[i] - 2.0 * x1[i] + x0[i]) / (dt * dt));
         let v: [f64; 3] = std::array::from_fn(|i| (x2[i] - x0[i]) / (2.0 * dt));
         let speed = norm(std::array::from_fn(|i| (x2[i] - x1[i]) / dt));
-        // the free stylus over the window: the mean force (its ticks 1..2h, each force acting
-        // after its position), the weight, and the device's own friction at the window's speed
-        let mut f = [0.0; 3];
+        // the arm alone over the window, in joint space (no J̇·q̇ to model): the mean force (its
+        // ticks 1..2h, each force acting after its position), the weight, the joints' friction
+        let (q0, q1, q2) = (self.joints[self.back(2 * h)], self.joints[self.back(h)], self.joints[self.back(0)]);
+        let qdd = Vector3::from_fn(|i, _| (q2[i] - 2.0 * q1[i] + q0[i]) / (dt * dt));
+        let qd = Vector3::from_fn(|i, _| (q2[i] - q0[i]) / (2.0 * dt));
+        let mut f = Vector3::zeros();
         for k in 1..=2 * h {
-            let fk = self.force[self.back(k)];
-            for i in 0..3 {
-                f[i] += fk[i] / (2 * h) as f64;
-            }
+            f += Vector3::from(self.force[self.back(k)]) / (2 * h) as f64;
         }
-        let (m, b) = (self.p.free_tip_mass_kg, self.p.free_tip_damping_n_s_per_m);
-        let free: [f64; 3] = std::array::from_fn(|i| (f[i] - b * v[i] - if i == 2 { self.p.free_tip_weight_n } else { 0.0 }) / m);
-        let free_n = norm(free);
-        let off = norm(std::array::from_fn(|i| a[i] - free[i]));
+        let jac = kinematics::jacobian(&self.omni, &[q1[0], q1[1], q1[2], 0.0, 0.0, 0.0]);
+        let (mass, tau) = self.arm.dynamics(&jac, &qd, &f);
+        let Some(free_qdd) = mass.try_inverse().map(|mi| mi * tau) else { return false };
+        // compared at the tip, in m/s²
+        let free_n = (jac * free_qdd).norm();
+        let off = (jac * (qdd - free_qdd)).norm();
+        let m = self.arm.tip_mass_kg;
         let tol = self.p.release_tolerance_abs.min(self.p.release_tolerance * free_n);
         let powered = !at_limit && free_n >= self.p.min_free_accel;
         match self.hand {
@@ -371,10 +432,10 @@ impl Presence {
         }
         // released, the force off: the stylus's energy ½·m·v² + W·z can only fall (friction,
         // its limits), so a rise is a hand's work; or a hand moves it from where it came to rest
-        let energy = 0.5 * m * norm(v).powi(2) + self.p.free_tip_weight_n * p_m[2];
+        let energy = 0.5 * m * norm(v).powi(2) + self.arm.tip_weight_n * p_m[2];
         let lowest = self.lowest_energy.get_or_insert(energy);
         *lowest = lowest.min(energy);
-        let lifted = energy - *lowest > self.p.free_tip_weight_n * self.p.regrab_mm * 1e-3 + REGRAB_SLACK_J;
+        let lifted = energy - *lowest > self.arm.tip_weight_n * self.p.regrab_mm * 1e-3 + REGRAB_SLACK_J;
         if speed < REST_SPEED {
             // at rest (a slow creep moves the rest point with it)
             self.still_ticks = self.still_ticks.saturating_add(1);
@@ -435,6 +496,8 @@ pub struct EngageInput {
     pub buttons: u32,
     /// P_m, m
     pub p_m: [f64; 3],
+    /// θ1..θ3 (paper convention), rad
+    pub joints: [f64; 3],
     /// the force rendered over the last tick, N
     pub last_force: [f64; 3],
     /// the tip is at a joint limit
@@ -454,12 +517,12 @@ pub struct Engage {
 }
 
 impl Engage {
-    /// `params` validated; `tick_ms` the device's period.
-    pub fn new(params: &EngageParams, tick_ms: f64) -> Self {
+    /// `params` validated; `tick_ms` the device's period; `omni` the device's kinematics.
+    pub fn new(params: &EngageParams, tick_ms: f64, omni: &OmniParams) -> Self {
         let need = ((params.switch_debounce_ms / tick_ms).round() as u32).max(1);
         Self {
             params: params.clone(),
-            presence: Presence::new(&params.presence, tick_ms),
+            presence: Presence::new(&params.presence, tick_ms, omni),
             inkwell: Switch { state: false, pending_ticks: 0, need },
             // the robot waits for neutral from the start, wherever the stylus rests
             state: Engagement::AwaitNeutral,
@@ -490,7 +553,7 @@ impl Engage {
     /// One tick; returns the new state.
     pub fn tick(&mut self, i: &EngageInput) -> Engagement {
         let docked = i.docked.is_some_and(|raw| self.inkwell.update(raw, &mut self.counters.switch_flaps));
-        self.presence.tick(i.p_m, i.last_force, i.at_limit || docked, &mut self.counters);
+        self.presence.tick(i.p_m, i.joints, i.last_force, i.at_limit || docked, &mut self.counters);
         let p = &self.params;
         let deadman_held = p.deadman == ButtonRole::None || i.buttons & p.deadman.bit() != 0;
         let clutch_held = p.clutch != ButtonRole::None && i.buttons & p.clutch.bit() != 0;
@@ -530,30 +593,45 @@ mod tests {
 
     const TICK_MS: f64 = 1.0;
 
-    fn input(p_m: [f64; 3]) -> EngageInput {
-        EngageInput { docked: None, buttons: 0, p_m, last_force: [0.0; 3], at_limit: false }
+    fn omni() -> OmniParams {
+        OmniParams::default()
     }
 
-    /// A free tip from `p0` under the weight and `f`, m·a = F + W (semi-implicit Euler, 1 ms).
+    fn joints_at(p_m: [f64; 3]) -> [f64; 3] {
+        let o = omni();
+        // out of reach: no joints (the detector counts the sample as bad)
+        kinematics::inverse_position(&o, &(Vector3::from(o.neutral) + Vector3::from(p_m))).unwrap_or([f64::NAN; 3])
+    }
+
+    /// At `p_m`, held, no force; a joint within 0.01 rad of its limit counts as at it (as the
+    /// pipeline counts it).
+    fn input(p_m: [f64; 3]) -> EngageInput {
+        let j = joints_at(p_m);
+        let o = omni();
+        let near = |v: f64, [lo, hi]: [f64; 2]| v <= lo + 0.01 || v >= hi - 0.01;
+        let at_limit = near(j[0], o.waist_limits) || near(j[1], o.shoulder_limits) || near(j[2], o.elbow_limits);
+        EngageInput { docked: None, buttons: 0, p_m, joints: j, last_force: [0.0; 3], at_limit }
+    }
+
+    fn engage() -> Engage {
+        Engage::new(&EngageParams::default(), TICK_MS, &omni())
+    }
+
+    /// The mock arm let go at `p0` under the force `f`: P_m each tick (the device's own model of
+    /// the free arm, `device::free`).
     fn fall(p0: [f64; 3], f: [f64; 3], ticks: usize) -> Vec<[f64; 3]> {
-        let (m, w) = (OMNI_FREE_TIP_MASS_KG, OMNI_FREE_TIP_WEIGHT_N);
-        let (mut p, mut v) = (p0, [0.0; 3]);
-        let dt = 1e-3;
-        (0..ticks)
-            .map(|_| {
-                let a = [f[0] / m, f[1] / m, (f[2] - w) / m];
-                for i in 0..3 {
-                    v[i] += a[i] * dt;
-                    p[i] += v[i] * dt;
-                }
-                p
-            })
-            .collect()
+        use crate::device::free::FreeStylus;
+        use crate::script::Hand;
+        let q = joints_at(p0);
+        let held = [q[0], q[1], q[2], 0.0, 0.0, 0.0];
+        let mut s = FreeStylus::new(omni());
+        s.step(0.0, 1e-3, held, Hand::Held, f);
+        (1..=ticks).map(|k| kinematics::p_m(&omni(), &s.step(k as f64 * 1e-3, 1e-3, held, Hand::Released, f).0)).collect()
     }
 
     #[test]
     fn the_robot_waits_for_neutral_from_the_start_and_from_a_regrab() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         // held 30 mm forward: the stack comes up and nothing moves
         for _ in 0..500 {
             assert_eq!(e.tick(&input([0.03, 0.0, 0.0])), Engagement::AwaitNeutral);
@@ -567,7 +645,7 @@ mod tests {
 
     #[test]
     fn a_falling_stylus_is_found_released_within_its_delay_and_a_held_one_is_not() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         let start = [0.0, 0.0, 0.0];
         for _ in 0..50 {
             e.tick(&input(start));
@@ -581,11 +659,11 @@ mod tests {
         let suspected = states.iter().position(|s| *s == Engagement::Checking).expect("the fall is suspected");
         assert!((5..=13).contains(&suspected), "suspected after {suspected} ticks");
         let found = states.iter().position(|s| *s == Engagement::Released).expect("the fall is found");
-        assert!(found <= suspected + 41, "released {found} ticks in");
+        assert!(found <= suspected + 121, "released {found} ticks in");
         assert!(states[suspected..].iter().all(|s| *s != Engagement::Engaged));
         assert_eq!((e.counters.suspected, e.counters.presence_lost, e.counters.refuted), (1, 1, 0));
         // a rendered force adds to the free motion, and is predicted
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         for _ in 0..50 {
             e.tick(&input(start));
         }
@@ -594,9 +672,9 @@ mod tests {
         let found = path.iter().position(|p| e.tick(&EngageInput { last_force: f, ..input(*p) }) == Engagement::Checking);
         assert!(found.is_some_and(|k| k <= 14), "{found:?}");
         // the same force on a held stylus (a hand of 0.5 kg carries the weight): no release
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         let (mut p, mut v) = (start, 0.0);
-        for _ in 0..1000 {
+        for _ in 0..250 {
             v += f[0] / 0.6 * 1e-3;
             p[0] += v * 1e-3;
             assert_eq!(e.tick(&EngageInput { last_force: f, ..input(p) }), Engagement::Engaged);
@@ -605,7 +683,7 @@ mod tests {
 
     #[test]
     fn a_hand_that_only_looked_gone_is_found_by_the_check_and_the_robot_is_given_back() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         for _ in 0..50 {
             e.tick(&input([0.0; 3]));
         }
@@ -624,7 +702,7 @@ mod tests {
 
     #[test]
     fn a_released_stylus_stays_released_until_a_hand_moves_it_and_then_waits_for_neutral() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         // engaged at neutral, then held 20 mm forward, and let go there
         e.tick(&input([0.0; 3]));
         for k in 0..200 {
@@ -632,7 +710,7 @@ mod tests {
         }
         assert_eq!(e.state(), Engagement::Engaged);
         let mut last = [0.0; 3];
-        for p in fall([0.02, 0.0, 0.0], [0.0; 3], 60) {
+        for p in fall([0.02, 0.0, 0.0], [0.0; 3], 200) {
             e.tick(&input(p));
             last = p;
         }
@@ -659,7 +737,7 @@ mod tests {
 
     #[test]
     fn the_inkwell_docks_after_its_debounce_and_a_bouncing_switch_only_counts_flaps() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         let at = |docked| EngageInput { docked: Some(docked), ..input([0.0; 3]) };
         e.tick(&at(false));
         assert_eq!(e.state(), Engagement::Engaged);
@@ -674,7 +752,7 @@ mod tests {
         assert_eq!(e.state(), Engagement::Docked);
         // out of the inkwell (at its pose, far from neutral): not before neutral
         for _ in 0..25 {
-            e.tick(&EngageInput { docked: Some(false), ..input([-0.05, 0.0, -0.1]) });
+            e.tick(&EngageInput { docked: Some(false), ..input([0.03, 0.0, -0.03]) });
         }
         assert_eq!(e.state(), Engagement::AwaitNeutral);
     }
@@ -682,7 +760,7 @@ mod tests {
     #[test]
     fn a_deadman_must_be_held_and_a_clutch_holds_the_robot_and_leads_back_through_neutral() {
         let p = EngageParams { deadman: ButtonRole::First, clutch: ButtonRole::Second, ..Default::default() };
-        let mut e = Engage::new(&p, TICK_MS);
+        let mut e = Engage::new(&p, TICK_MS, &omni());
         let with = |b, p_m| EngageInput { buttons: b, ..input(p_m) };
         assert_eq!(e.tick(&with(0, [0.0; 3])), Engagement::Released);
         assert_eq!(e.tick(&with(buttons::FIRST, [0.0; 3])), Engagement::Engaged);
@@ -696,7 +774,7 @@ mod tests {
 
     #[test]
     fn bad_samples_are_counted_and_give_no_verdict() {
-        let mut e = Engage::new(&EngageParams::default(), TICK_MS);
+        let mut e = engage();
         for k in 0..100 {
             let p = if k % 3 == 0 { [f64::NAN, 0.0, 0.0] } else { [0.0, 0.0, -0.1 * k as f64] };
             e.tick(&input(p));

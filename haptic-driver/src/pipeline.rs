@@ -43,7 +43,7 @@ impl Pipeline {
             debouncer: Debouncer::from_params(&cfg.buttons),
             renderer: ForceRenderer::new(cfg.render.clone(), cfg.passivity.clone(), device_max_n),
             feel: FeelMeter::new(cfg.rate_hz),
-            engage: Engage::new(&cfg.engage, 1e3 / cfg.rate_hz),
+            engage: Engage::new(&cfg.engage, 1e3 / cfg.rate_hz, &cfg.omni),
             indicator: Default::default(),
             last_sample_ns: None,
             seq: 0,
@@ -66,7 +66,8 @@ impl Pipeline {
         let o = &self.omni;
         let near = |v: f64, [lo, hi]: [f64; 2]| v <= lo + LIMIT_MARGIN_RAD || v >= hi - LIMIT_MARGIN_RAD;
         let at_limit = near(r.joints[0], o.waist_limits) || near(r.joints[1], o.shoulder_limits) || near(r.joints[2], o.elbow_limits);
-        let input = EngageInput { docked: r.docked, buttons, p_m, last_force: self.renderer.output(), at_limit };
+        let input =
+            EngageInput { docked: r.docked, buttons, p_m, joints: [r.joints[0], r.joints[1], r.joints[2]], last_force: self.renderer.output(), at_limit };
         let engagement = if status == DeviceStatus::Ok { self.engage.tick(&input) } else { self.engage.state() };
         self.indicator.set(engagement);
         StylusState {

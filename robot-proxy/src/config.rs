@@ -33,6 +33,7 @@ pub struct RobotConfig {
     pub ros1: Ros1Config,
     pub guard: GuardConfig,
     pub contact_model: crate::contact::ContactModelParams,
+    pub memory: crate::memory::MemoryParams,
 }
 
 impl Default for RobotConfig {
@@ -47,6 +48,7 @@ impl Default for RobotConfig {
             ros1: Ros1Config::default(),
             guard: GuardConfig::default(),
             contact_model: Default::default(),
+            memory: Default::default(),
         }
     }
 }
@@ -67,6 +69,7 @@ impl RobotConfig {
         self.ros1.validate("robot.ros1")?;
         self.guard.validate("robot.guard", &self.ros1)?;
         self.contact_model.validate("robot.contact_model")?;
+        self.memory.validate("robot.memory")?;
         // The guarded proxy publishes once per driver tick: the guard's timeout must outlast a
         // few of them, or it zeroes the base between two commands.
         if self.guard.timeout_ms < min_deadman {

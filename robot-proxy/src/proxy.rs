@@ -1,11 +1,13 @@
 //! The proxy's own logic, the same for every backend: validate robot commands, deadman, IK
-//! from Q_s to joint targets within limits, η to a base twist within limits, gripper.
+//! from Q_s to joint targets within limits, η to a base twist within limits (and within what
+//! the obstacle memory allows on the laser's blind side, [`crate::memory`]), gripper.
 
 use crate::contact::{ContactModelParams, SurfaceEstimator};
 use crate::driver::{BaseTwist, DriverCommand};
 use crate::kinematics::{self, YouBotParams};
+use crate::memory::{MemoryParams, ObstacleMemory};
 use shm_types::ipc::Sample;
-use shm_types::{driver_status, MapperStatus, RobotCommand, RobotFeedback};
+use shm_types::{driver_status, LaserScan, MapperStatus, RobotCommand, RobotFeedback};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProxyLimits {
@@ -38,6 +40,12 @@ pub struct Proxy {
     ik_cache: ([f64; 3], kinematics::IkSolution),
     /// the contact model sent with the feedback
     surface: SurfaceEstimator,
+    /// the obstacle memory for the blind side, and the odometry of the last tick
+    pub memory: Option<ObstacleMemory>,
+    odom: Option<[f64; 3]>,
+    /// the laser on the base (forward, left, m) and half its field of view (rad), from its scans
+    laser_mount: [f64; 2],
+    fov_half: f64,
     pub counts: ProxyCounts,
 }
 
@@ -45,7 +53,37 @@ impl Proxy {
     pub fn new(youbot: YouBotParams, limits: ProxyLimits) -> Self {
         let ik_cache = ([f64::NAN; 3], kinematics::ik(&youbot, [0.0, 0.3, 0.3]));
         let surface = SurfaceEstimator::new(ContactModelParams::default());
-        Self { youbot, limits, last: None, hold: None, gripper: 0.0, last_clamped: false, ik_cache, surface, counts: ProxyCounts::default() }
+        Self {
+            youbot,
+            limits,
+            last: None,
+            hold: None,
+            gripper: 0.0,
+            last_clamped: false,
+            ik_cache,
+            surface,
+            memory: None,
+            odom: None,
+            laser_mount: [0.0; 2],
+            fov_half: std::f64::consts::PI,
+            counts: ProxyCounts::default(),
+        }
+    }
+
+    /// With an obstacle memory for the laser's blind side (`footprint` = (length, width), m).
+    pub fn with_memory(mut self, p: MemoryParams, footprint: [f64; 2]) -> Self {
+        self.memory = p.enabled.then(|| ObstacleMemory::new(p, footprint));
+        self
+    }
+
+    /// A laser scan, taken at the odometry pose of the last tick.
+    pub fn on_scan(&mut self, now_ns: u64, scan: &LaserScan) {
+        if let (Some(m), Some(o)) = (self.memory.as_mut(), self.odom) {
+            m.on_scan(now_ns as f64 * 1e-9, o, scan);
+            self.laser_mount = [scan.mount[0], scan.mount[1]];
+            let last = scan.angle_min + scan.angle_increment * (scan.beams.max(1) - 1) as f64;
+            self.fov_half = scan.angle_min.abs().max(last.abs());
+        }
     }
 
     /// With this contact model's settings (the default's otherwise).
@@ -75,6 +113,10 @@ impl Proxy {
 
     /// The command for the driver this tick, from the newest command and the measured state.
     pub fn tick(&mut self, now_ns: u64, measured: &RobotFeedback) -> DriverCommand {
+        if let Some(m) = self.memory.as_mut() {
+            let usable = measured.has(driver_status::CONNECTED) && m.on_odom(measured.odom);
+            self.odom = usable.then_some(measured.odom);
+        }
         if measured.has(driver_status::CONNECTED) && self.surface.enabled() {
             let tip = kinematics::fk(&self.youbot, &measured.arm_joints);
             self.surface.update(now_ns, tip, measured.f_tou, measured.base_velocity, measured.gripper);
@@ -95,7 +137,12 @@ impl Proxy {
         // Only a running mapper drives the base; one that holds or stops still names the arm
         // pose to keep in its Q_s.
         let drive = c.status == MapperStatus::Running as u32 || c.status == MapperStatus::Resuming as u32;
-        self.apply(&c, !drive)
+        let mut out = self.apply(&c, !drive);
+        if let Some(m) = self.memory.as_mut() {
+            let (v, w) = m.limit(now_ns as f64 * 1e-9, self.odom, out.twist.forward, out.twist.yaw_rate);
+            (out.twist.forward, out.twist.yaw_rate) = (v, w);
+        }
+        out
     }
 
     fn apply(&mut self, c: &RobotCommand, hold_base: bool) -> DriverCommand {
@@ -135,14 +182,33 @@ impl Proxy {
         if surface.is_some() {
             status |= driver_status::CONTACT_MODEL;
         }
+        let (d, d_bo) = self.remembered_d(now_ns, st);
         RobotFeedback {
             contact_surface: surface.unwrap_or_default(),
             seq,
             stamp_ns: now_ns,
             status,
             command_seq: self.last.map(|(c, _)| c.seq).unwrap_or(0),
-            d: st.d.clamp(0.0, RobotFeedback::MAX_DISTANCE),
+            d: d.clamp(0.0, RobotFeedback::MAX_DISTANCE),
+            d_bo,
             ..*st
+        }
+    }
+
+    /// d and d_bo with the blind side: while the base backs up, a remembered obstacle outside
+    /// the laser's view that is nearer than what it sees takes their place, so that ξ_v slows
+    /// the reverse and the repulsion pushes the hand forward, as for one ahead.
+    fn remembered_d(&self, now_ns: u64, st: &RobotFeedback) -> (f64, [f64; 2]) {
+        let reversing = st.base_velocity[0] < -0.005 || self.last.is_some_and(|(c, _)| c.eta[0] < 0.0);
+        let (Some(m), Some(o), true) = (&self.memory, self.odom, reversing) else { return (st.d, st.d_bo) };
+        let Some((b, _)) = m.nearest_unseen(now_ns as f64 * 1e-9, o, self.fov_half) else { return (st.d, st.d_bo) };
+        // from the laser, as d_bo is (the simulator's and the ROS backend's laser mount)
+        let from_laser = [b[0] - self.laser_mount[0], b[1] - self.laser_mount[1]];
+        let r = from_laser[0].hypot(from_laser[1]);
+        if r < st.d {
+            (r, from_laser)
+        } else {
+            (st.d, st.d_bo)
         }
     }
 }
@@ -168,5 +234,25 @@ mod tests {
         // a stamp ahead of the arrival buys no extra time
         p.on_command(now, &cmd(3, now + 30 * MS));
         assert!(!p.deadman(now + 80 * MS) && p.deadman(now + 80 * MS + 1));
+    }
+
+    #[test]
+    fn with_the_memory_a_blind_reverse_is_slow_and_odometry_that_jumps_keeps_it_slow() {
+        let limits = ProxyLimits { deadman_ns: 80 * MS, max_v: 0.8, max_omega: 1.5 };
+        let mut p = Proxy::new(YouBotParams::default(), limits).with_memory(MemoryParams::default(), [0.58, 0.38]);
+        let st = RobotFeedback { status: driver_status::CONNECTED, d: 2.0, d_bo: [2.0, 0.0], ..Default::default() };
+        let back =
+            |seq, now| RobotCommand { seq, stamp_ns: now, status: MapperStatus::Running as u32, eta: [-0.2, 0.0], q_s: [0.0, 0.3, 0.3], ..Default::default() };
+        p.on_command(MS, &back(1, MS));
+        let out = p.tick(MS, &st);
+        assert_eq!(out.twist.forward, -MemoryParams::default().unseen_reverse_v, "nothing seen behind: the blind limit");
+        // a NaN odometry: no pose, still blind (never a free path)
+        let bad = RobotFeedback { odom: [f64::NAN, 0.0, 0.0], ..st };
+        p.on_command(2 * MS, &back(2, 2 * MS));
+        assert_eq!(p.tick(2 * MS, &bad).twist.forward, -MemoryParams::default().unseen_reverse_v);
+        // without the memory the proxy passes the reverse as it was
+        let mut plain = Proxy::new(YouBotParams::default(), limits);
+        plain.on_command(MS, &back(1, MS));
+        assert_eq!(plain.tick(MS, &st).twist.forward, -0.2);
     }
 }

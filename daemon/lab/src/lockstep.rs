@@ -167,7 +167,8 @@ fn drive<S: StylusSource>(
     let r = &stack.robot;
     let mut driver = SimDriver::new(sim, r.sim.step_rate_hz);
     let limits = ProxyLimits { deadman_ns: (r.deadman_ms * 1e6) as u64, max_v: r.base.max_v, max_omega: r.base.max_omega };
-    let mut proxy = Proxy::new(r.youbot.clone(), limits).with_contact_model(r.contact_model.clone());
+    let mut proxy = Proxy::new(r.youbot.clone(), limits).with_contact_model(r.contact_model.clone()).with_memory(r.memory.clone(), r.sim.footprint);
+    let mut scan = Box::<shm_types::LaserScan>::default();
     let mut core = Mapper::new(&stack.teleopd());
     let h = &stack.haptic;
     let tick_ns = h.period_ns();
@@ -221,6 +222,9 @@ fn drive<S: StylusSource>(
             if n % robot_every == 0 {
                 proxy.on_command(now, &command);
                 let st = driver.read(now);
+                if driver.scan(&mut scan) {
+                    proxy.on_scan(now, &scan);
+                }
                 let dc = proxy.tick(now, &st);
                 if let Err(e) = driver.write(now, &dc) {
                     failure = Some(e);

@@ -165,3 +165,109 @@ fn the_clutch_moves_nothing_and_the_arm_takes_up_from_where_it_stopped() {
     assert!(jump < 0.002, "the arm stepped by {jump} m after the clutch");
     assert!(at(7.4).q_s[2] > raised[2] + 0.02, "raising the stylus again raises the arm further: {:?}", at(7.4).q_s);
 }
+
+/// The base's collisions so far (the simulator's ground truth) at the end of a run.
+fn collisions(ticks: &[Tick]) -> u64 {
+    ticks.iter().map(|t| t.truth.collisions).max().unwrap_or(0)
+}
+
+/// `keys` on `world` in case S1 (the stylus drives the base one for one: no ξ to slow a reverse
+/// near things), with the obstacle memory on or off.
+fn blind(world: &str, keys: &[Key], seconds: f64, memory: bool) -> Vec<Tick> {
+    let mut stack = StackConfig::default();
+    stack.mapping.case = teleop_core::cases::Case::S1.config();
+    stack.robot.memory.enabled = memory;
+    let mut ticks = Vec::new();
+    // a task far off, which nothing here does (a world file needs one)
+    let w = World::from_toml_str(&format!("{world}{FAR_TASK}")).unwrap();
+    run_script_with(&stack, w, script(&stack, keys), seconds, |t| ticks.push(*t)).unwrap();
+    ticks
+}
+
+const FAR_TASK: &str = r#"
+[[objects]]
+name = "cube"
+x = -2.5
+y = 1.5
+size = 0.03
+mass = 0.1
+[[places]]
+name = "spot"
+x = -2.5
+y = -1.5
+radius = 0.06
+[[task]]
+pick = "cube"
+place = "spot"
+"#;
+
+const BACK_LEFT: [f64; 3] = [-0.045, 0.03, 0.0];
+const BACK_RIGHT: [f64; 3] = [-0.045, -0.03, 0.0];
+
+/// A dead end 0.58 m wide (0.1 m either side of the base): in, then out backwards, turning,
+/// without looking.
+const DEAD_END: &str = r#"
+start = { x = -1.2, y = 0.0, yaw = 0.0 }
+[[walls]]
+points = [[-3.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-3.0, 2.0], [-3.0, -2.0]]
+[[obstacles]]
+points = [[-0.8, 0.29], [1.0, 0.29], [1.0, 0.5], [-0.8, 0.5]]
+[[obstacles]]
+points = [[-0.8, -0.5], [1.0, -0.5], [1.0, -0.29], [-0.8, -0.29]]
+[[obstacles]]
+points = [[1.0, -0.6], [1.2, -0.6], [1.2, 0.6], [1.0, 0.6]]
+"#;
+
+#[test]
+fn reversing_out_of_a_dead_end_blindly_never_hits_its_walls() {
+    // in at full speed for 22 s (about 1 m), then backwards
+    // with the stylus pulled back and to the side, one way then the other
+    let keys: &[Key] = &[
+        (0.0, NEUTRAL, 0, "1"),
+        (1.0, FORWARD, 0, "1"),
+        (22.0, FORWARD, 0, "1"),
+        (23.0, BACK_LEFT, 0, "1"),
+        (38.0, BACK_LEFT, 0, "1"),
+        (39.0, BACK_RIGHT, 0, "1"),
+        (55.0, BACK_RIGHT, 0, "1"),
+    ];
+    let without = blind(DEAD_END, keys, 55.0, false);
+    assert!(collisions(&without) > 0, "without the memory the blind reverse hits the walls (or the test shows nothing)");
+    let with = blind(DEAD_END, keys, 55.0, true);
+    assert_eq!(collisions(&with), 0, "with the memory the base stops short of what it saw on the way in");
+    // and it did back up (a base that never moves hits nothing either)
+    let x_in = with.iter().find(|t| t.t >= 22.0).unwrap().truth.pose[0];
+    let x_out = with.last().unwrap().truth.pose[0];
+    assert!(x_in > -0.4 && x_out < x_in - 0.1, "in to x = {x_in:.2}, out to {x_out:.2}");
+}
+
+/// A table 6 cm to the left of the base's path.
+const TABLE_BESIDE: &str = r#"
+start = { x = -0.6, y = 0.0, yaw = 0.0 }
+[[walls]]
+points = [[-3.0, -2.0], [3.0, -2.0], [3.0, 2.0], [-3.0, 2.0], [-3.0, -2.0]]
+[[obstacles]]
+points = [[-0.3, 0.25], [0.9, 0.25], [0.9, 0.9], [-0.3, 0.9]]
+height = 0.7
+"#;
+
+#[test]
+fn turning_on_the_spot_beside_a_table_never_sweeps_a_corner_into_it() {
+    // forward alongside the table, stop beside it, then turn on the spot both ways
+    let keys: &[Key] = &[
+        (0.0, NEUTRAL, 0, "1"),
+        (1.0, FORWARD, 0, "1"),
+        (16.0, FORWARD, 0, "1"),
+        (17.0, NEUTRAL, 0, "1"),
+        (18.0, [0.0, 0.045, 0.0], 0, "1"),
+        (28.0, [0.0, 0.045, 0.0], 0, "1"),
+        (29.0, [0.0, -0.045, 0.0], 0, "1"),
+        (40.0, [0.0, -0.045, 0.0], 0, "1"),
+    ];
+    let without = blind(TABLE_BESIDE, keys, 40.0, false);
+    assert!(collisions(&without) > 0, "without the memory the turn sweeps into the table");
+    let with = blind(TABLE_BESIDE, keys, 40.0, true);
+    assert_eq!(collisions(&with), 0, "with the memory the turn stops short");
+    let beside = with.iter().find(|t| t.t >= 17.5).unwrap().truth.pose;
+    assert!(beside[0] > -0.05, "the base drove up beside the table: {beside:?}");
+}

@@ -2,23 +2,17 @@
 //! rendered force, stopped by its joint limits; put back in the inkwell when docked; taken up
 //! again smoothly when the hand returns.
 //!
-//! A model (choice, no data sheet gives the Omni's dynamics): the tip is a point mass m with the
-//! unbalanced weight W (the estimates of [`crate::engage`]), plus a small rotor inertia and
-//! viscous friction on each joint, in joint space: M(q)·q̈ = Jᵀ(F + W) − b·q̇ with
-//! M = m·JᵀJ + I_r. A joint that reaches its limit stops there (an inelastic stop). The gimbal
-//! (θ4..θ6) keeps its last angles.
+//! A model (choice, no data sheet gives the Omni's dynamics): [`FreeArm::OMNI`], the tip a point
+//! mass with the arm's unbalanced weight, plus a rotor inertia and viscous friction on each
+//! joint, in joint space. A joint that reaches its limit stops there (an inelastic stop). The
+//! gimbal (θ4..θ6) keeps its last angles. The presence detector predicts with the same model
+//! (its parameters from the configuration): measure the real arm and set them there.
 
-use crate::engage::{OMNI_FREE_TIP_DAMPING, OMNI_FREE_TIP_MASS_KG, OMNI_FREE_TIP_WEIGHT_N};
+use crate::engage::FreeArm;
 use crate::kinematics::{self, OmniParams};
 use crate::script::Hand;
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
-/// Each joint's reflected rotor inertia, kg·m² (an estimate: small beside m·l² ≈ 1.8e-3).
-const ROTOR_INERTIA: f64 = 5e-5;
-/// Each joint's viscous friction, N·m·s/rad: [`OMNI_FREE_TIP_DAMPING`] at the tip about the
-/// workspace centre (links of ~0.14 m), so a dropped arm settles within a second instead of
-/// swinging on.
-const JOINT_FRICTION: f64 = OMNI_FREE_TIP_DAMPING * 0.14 * 0.14;
 /// How long a hand takes to pick the stylus up (from where it lies to where the hand holds it), s.
 pub const GRAB_S: f64 = 0.25;
 
@@ -89,10 +83,9 @@ impl FreeStylus {
 
     fn fall(&mut self, dt: f64, force: [f64; 3]) -> [f64; 6] {
         let dt = dt.clamp(0.0, 0.002);
-        let f = Vector3::from(force).map(|v| if v.is_finite() { v } else { 0.0 }) + Vector3::new(0.0, 0.0, -OMNI_FREE_TIP_WEIGHT_N);
+        let f = Vector3::from(force).map(|v| if v.is_finite() { v } else { 0.0 });
         let jac = kinematics::jacobian(&self.omni, &self.q);
-        let m = jac.transpose() * jac * OMNI_FREE_TIP_MASS_KG + Matrix3::identity() * ROTOR_INERTIA;
-        let tau = jac.transpose() * f - self.qd * JOINT_FRICTION;
+        let (m, tau) = FreeArm::OMNI.dynamics(&jac, &self.qd, &f);
         let limits = [self.omni.waist_limits, self.omni.shoulder_limits, self.omni.elbow_limits];
         // a joint on its limit that is driven into it is locked: the others move with the
         // reduced inertia (the full one would let the lock feed them energy)

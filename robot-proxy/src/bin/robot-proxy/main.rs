@@ -301,7 +301,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
     let room_pub = if room.is_some() { Some(ipc.publisher::<SimRoom>(&n.sim_room())?) } else { None };
     let world_every = (cfg.rate_hz.round() as u64).max(1);
     let limits = ProxyLimits { deadman_ns: (cfg.deadman_ms * 1e6) as u64, max_v: cfg.base.max_v, max_omega: cfg.base.max_omega };
-    let mut proxy = Proxy::new(cfg.youbot.clone(), limits).with_contact_model(cfg.contact_model.clone());
+    let mut proxy = Proxy::new(cfg.youbot.clone(), limits).with_contact_model(cfg.contact_model.clone()).with_memory(cfg.memory.clone(), cfg.sim.footprint);
     let mut recorder = match &record {
         Some(p) => Some(record::create(p).with_context(|| format!("cannot write {}", p.display()))?),
         None => None,
@@ -330,6 +330,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
         }
         let st = driver.read(now);
         if driver.scan(&mut scan) {
+            proxy.on_scan(now, &scan);
             scan_seq += 1;
             (scan.seq, scan.stamp_ns) = (scan_seq, now);
             if send(&laser_pub, *scan).is_ok() {
@@ -414,6 +415,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
                 "laser": { "published": laser_published },
             },
             "proxy": proxy.counts,
+            "memory": proxy.memory.as_ref().map(|m| m.counts),
             "record_dropped": record_dropped,
         });
         match &driver {
