@@ -362,6 +362,17 @@ fn parts(c: &mut Criterion) {
             s
         })
     });
+    // the same without the presence detector (issue 26): its cost, side by side
+    let mut no_presence = stack.haptic.clone();
+    no_presence.engage.presence.enabled = false;
+    let mut bare = engaged_pipeline(&no_presence);
+    g.bench_function("stylus_sample_without_presence", |b| {
+        b.iter(|| {
+            t += MS;
+            let s: StylusState = bare.stylus_sample(t, black_box(&Reading { joints: JOINTS, buttons: 0, docked: None }), DeviceStatus::Ok);
+            s
+        })
+    });
     g.bench_function("xi", |b| {
         b.iter(|| {
             let (xn, yn) = xi::normalise(&m.switching, black_box(p_m[0]), black_box(p_m[1]));

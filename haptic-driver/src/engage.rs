@@ -56,23 +56,79 @@ impl Indicator {
     }
 }
 
-/// Which stylus button a role takes (the button then no longer acts as a mode or gripper button).
+/// Which input a role takes: a stylus button (which then no longer acts as a mode or gripper
+/// button), or the foot pedal (`pedal_device`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ButtonRole {
     None,
     First,
     Second,
+    Pedal,
 }
 
 impl ButtonRole {
     pub fn bit(self) -> u32 {
         match self {
-            ButtonRole::None => 0,
+            ButtonRole::None | ButtonRole::Pedal => 0,
             ButtonRole::First => buttons::FIRST,
             ButtonRole::Second => buttons::SECOND,
         }
     }
+}
+
+/// The foot pedal as its reader last saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pedal {
+    /// none configured
+    None,
+    Up,
+    Down,
+    /// configured, but missing or gone: the robot stops
+    Lost,
+}
+
+/// The pedal's state between its reader thread and the loop: lock-free.
+#[derive(Debug, Clone, Default)]
+pub struct PedalLink(Arc<AtomicU32>);
+
+impl PedalLink {
+    pub fn set(&self, p: Pedal) {
+        self.0.store(p.code(), Ordering::Relaxed);
+    }
+
+    /// (A link nobody has set yet reads `Lost`: a pedal counts only once its reader has it.)
+    pub fn get(&self) -> Pedal {
+        match self.0.load(Ordering::Relaxed) {
+            1 => Pedal::Up,
+            2 => Pedal::Down,
+            _ => Pedal::Lost,
+        }
+    }
+}
+
+impl Pedal {
+    const fn code(self) -> u32 {
+        match self {
+            Pedal::None => 4,
+            Pedal::Up => 1,
+            Pedal::Down => 2,
+            Pedal::Lost => 0,
+        }
+    }
+}
+
+/// Linux's `struct input_event` on a 64-bit machine: 24 bytes (a timeval, type, code, value).
+pub const INPUT_EVENT_BYTES: usize = 24;
+/// `EV_KEY`: a key or button changed (value 1 down, 0 up, 2 held and repeating).
+pub const EV_KEY: u16 = 1;
+
+/// A key event in `buf` (type, code, value), if it is one; `key` 0 takes any key.
+pub fn pedal_event(buf: &[u8; INPUT_EVENT_BYTES], key: u16) -> Option<bool> {
+    let ty = u16::from_ne_bytes([buf[16], buf[17]]);
+    let code = u16::from_ne_bytes([buf[18], buf[19]]);
+    let value = i32::from_ne_bytes([buf[20], buf[21], buf[22], buf[23]]);
+    (ty == EV_KEY && (key == 0 || code == key)).then_some(value != 0)
 }
 
 /// `[haptic.engage.presence]`
@@ -189,8 +245,13 @@ pub struct EngageParams {
     pub deadman: ButtonRole,
     /// a button that, held, lets the stylus move without the robot (none: no clutch)
     pub clutch: ButtonRole,
-    /// the inkwell switch must hold a new value this long to count, ms
+    /// the inkwell switch (and the pedal) must hold a new value this long to count, ms
     pub switch_debounce_ms: f64,
+    /// the foot pedal: a Linux input device (`/dev/input/by-id/...-event-kbd`), for a role of
+    /// "pedal" (empty: none)
+    pub pedal_device: String,
+    /// the pedal's key code (`KEY_*` of linux/input-event-codes.h; 0: any key)
+    pub pedal_key: u16,
     pub presence: PresenceParams,
 }
 
@@ -198,7 +259,15 @@ impl Default for EngageParams {
     fn default() -> Self {
         // (choice) 4 mm: within it the base's command is at most k_b·4 mm (6 mm/s at the
         // default k_v = 1.5 /s), a creep, not a start.
-        Self { neutral_radius_m: 0.004, deadman: ButtonRole::None, clutch: ButtonRole::None, switch_debounce_ms: 20.0, presence: PresenceParams::default() }
+        Self {
+            neutral_radius_m: 0.004,
+            deadman: ButtonRole::None,
+            clutch: ButtonRole::None,
+            switch_debounce_ms: 20.0,
+            pedal_device: String::new(),
+            pedal_key: 0,
+            presence: PresenceParams::default(),
+        }
     }
 }
 
@@ -225,7 +294,15 @@ impl EngageParams {
         if self.deadman != ButtonRole::None && self.deadman == self.clutch {
             return Err(ConfigError::new(format!("{key_prefix}.clutch"), "cannot be the same button as the deadman"));
         }
+        if self.uses_pedal() && self.pedal_device.trim().is_empty() {
+            return Err(ConfigError::new(format!("{key_prefix}.pedal_device"), "a role is \"pedal\": name the pedal's input device (/dev/input/...)"));
+        }
         Ok(())
+    }
+
+    /// A role takes the foot pedal.
+    pub fn uses_pedal(&self) -> bool {
+        self.deadman == ButtonRole::Pedal || self.clutch == ButtonRole::Pedal
     }
 
     /// The buttons the engagement takes from the mapping.
@@ -281,6 +358,10 @@ pub struct EngageCounters {
     pub engagements: u64,
     /// inkwell switch changes that did not last the debounce time
     pub switch_flaps: u64,
+    /// pedal changes that did not last the debounce time
+    pub pedal_flaps: u64,
+    /// times the configured pedal went missing
+    pub pedal_lost: u64,
     /// ticks whose position was not finite (the detector skips them)
     pub nonfinite: u64,
 }
@@ -502,6 +583,8 @@ pub struct EngageInput {
     pub last_force: [f64; 3],
     /// the tip is at a joint limit
     pub at_limit: bool,
+    /// the foot pedal
+    pub pedal: Pedal,
 }
 
 /// The engagement state machine ([module docs](self)).
@@ -510,6 +593,8 @@ pub struct Engage {
     params: EngageParams,
     presence: Presence,
     inkwell: Switch,
+    pedal: Switch,
+    pedal_was_lost: bool,
     state: Engagement,
     /// the state a suspected release interrupted
     before_check: Engagement,
@@ -524,6 +609,8 @@ impl Engage {
             params: params.clone(),
             presence: Presence::new(&params.presence, tick_ms, omni),
             inkwell: Switch { state: false, pending_ticks: 0, need },
+            pedal: Switch { state: false, pending_ticks: 0, need },
+            pedal_was_lost: false,
             // the robot waits for neutral from the start, wherever the stylus rests
             state: Engagement::AwaitNeutral,
             before_check: Engagement::AwaitNeutral,
@@ -555,13 +642,24 @@ impl Engage {
         let docked = i.docked.is_some_and(|raw| self.inkwell.update(raw, &mut self.counters.switch_flaps));
         self.presence.tick(i.p_m, i.joints, i.last_force, i.at_limit || docked, &mut self.counters);
         let p = &self.params;
-        let deadman_held = p.deadman == ButtonRole::None || i.buttons & p.deadman.bit() != 0;
-        let clutch_held = p.clutch != ButtonRole::None && i.buttons & p.clutch.bit() != 0;
+        // the pedal, debounced; a lost one is let go at once (and counted once per loss)
+        let lost = i.pedal == Pedal::Lost;
+        if lost && !self.pedal_was_lost {
+            self.counters.pedal_lost += 1;
+        }
+        self.pedal_was_lost = lost;
+        let pedal_down = !lost && self.pedal.update(i.pedal == Pedal::Down, &mut self.counters.pedal_flaps);
+        let held = |role: ButtonRole| match role {
+            ButtonRole::Pedal => pedal_down,
+            r => i.buttons & r.bit() != 0,
+        };
+        let deadman_held = p.deadman == ButtonRole::None || held(p.deadman);
+        let clutch_held = p.clutch != ButtonRole::None && held(p.clutch);
         let at_neutral = i.p_m[0].hypot(i.p_m[1]) <= p.neutral_radius_m;
         use Engagement::*;
         let next = if docked {
             Docked
-        } else if !deadman_held || self.presence.hand() == HandSeen::Absent {
+        } else if !deadman_held || (lost && p.uses_pedal()) || self.presence.hand() == HandSeen::Absent {
             Released
         } else if matches!(self.presence.hand(), HandSeen::Checking { .. }) {
             if self.state != Checking {
@@ -610,7 +708,7 @@ mod tests {
         let o = omni();
         let near = |v: f64, [lo, hi]: [f64; 2]| v <= lo + 0.01 || v >= hi - 0.01;
         let at_limit = near(j[0], o.waist_limits) || near(j[1], o.shoulder_limits) || near(j[2], o.elbow_limits);
-        EngageInput { docked: None, buttons: 0, p_m, joints: j, last_force: [0.0; 3], at_limit }
+        EngageInput { docked: None, buttons: 0, p_m, joints: j, last_force: [0.0; 3], at_limit, pedal: Pedal::None }
     }
 
     fn engage() -> Engage {
@@ -770,6 +868,53 @@ mod tests {
         assert_eq!(e.tick(&with(buttons::FIRST, [0.03, 0.0, 0.0])), Engagement::AwaitNeutral);
         assert_eq!(e.tick(&with(buttons::FIRST, [0.0, 0.001, 0.0])), Engagement::Engaged);
         assert_eq!(e.tick(&with(0, [0.0; 3])), Engagement::Released);
+    }
+
+    #[test]
+    fn a_pedal_deadman_must_be_held_a_bouncing_one_never_starts_and_a_lost_one_stops() {
+        let p = EngageParams { deadman: ButtonRole::Pedal, pedal_device: "/dev/input/pedal".into(), ..Default::default() };
+        let mut e = Engage::new(&p, TICK_MS, &omni());
+        let with = |pedal| EngageInput { pedal, ..input([0.0; 3]) };
+        // bouncing: 5 ms down, 5 up, for a second: never engaged
+        for k in 0..1000 {
+            assert_ne!(e.tick(&with(if (k / 5) % 2 == 0 { Pedal::Down } else { Pedal::Up })), Engagement::Engaged, "tick {k}");
+        }
+        assert!(e.counters.pedal_flaps >= 90, "{:?}", e.counters);
+        // held: engaged after the debounce
+        for _ in 0..25 {
+            e.tick(&with(Pedal::Down));
+        }
+        assert_eq!(e.state(), Engagement::Engaged);
+        // the device goes away: released at once, counted once
+        for _ in 0..10 {
+            assert_eq!(e.tick(&with(Pedal::Lost)), Engagement::Released);
+        }
+        assert_eq!(e.counters.pedal_lost, 1);
+        // back and held: through neutral again
+        for _ in 0..25 {
+            e.tick(&with(Pedal::Down));
+        }
+        assert_eq!(e.state(), Engagement::Engaged);
+        // a pedal role without a device is a config error that names the key
+        let bad = EngageParams { clutch: ButtonRole::Pedal, ..Default::default() };
+        assert_eq!(bad.validate("haptic.engage").unwrap_err().key, "haptic.engage.pedal_device");
+    }
+
+    #[test]
+    fn pedal_events_decode_as_linux_writes_them() {
+        let ev = |ty: u16, code: u16, value: i32| {
+            let mut b = [0u8; INPUT_EVENT_BYTES];
+            b[16..18].copy_from_slice(&ty.to_ne_bytes());
+            b[18..20].copy_from_slice(&code.to_ne_bytes());
+            b[20..24].copy_from_slice(&value.to_ne_bytes());
+            b
+        };
+        // KEY_B (48) down, held (autorepeat), up; a sync event; another key when one is named
+        assert_eq!(pedal_event(&ev(EV_KEY, 48, 1), 0), Some(true));
+        assert_eq!(pedal_event(&ev(EV_KEY, 48, 2), 48), Some(true));
+        assert_eq!(pedal_event(&ev(EV_KEY, 48, 0), 48), Some(false));
+        assert_eq!(pedal_event(&ev(0, 0, 0), 0), None);
+        assert_eq!(pedal_event(&ev(EV_KEY, 30, 1), 48), None);
     }
 
     #[test]

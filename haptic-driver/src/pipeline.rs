@@ -26,6 +26,8 @@ pub struct Pipeline {
     pub engage: Engage,
     /// the engagement shown to whoever holds the stylus
     pub indicator: crate::engage::Indicator,
+    /// the foot pedal's reader, when a role takes it
+    pub pedal: Option<crate::engage::PedalLink>,
     last_sample_ns: Option<u64>,
     seq: u64,
     /// ξ_h of the newest force command, and when the force was last rendered
@@ -45,6 +47,7 @@ impl Pipeline {
             feel: FeelMeter::new(cfg.rate_hz),
             engage: Engage::new(&cfg.engage, 1e3 / cfg.rate_hz, &cfg.omni),
             indicator: Default::default(),
+            pedal: None,
             last_sample_ns: None,
             seq: 0,
             xi_h: 0.0,
@@ -66,8 +69,15 @@ impl Pipeline {
         let o = &self.omni;
         let near = |v: f64, [lo, hi]: [f64; 2]| v <= lo + LIMIT_MARGIN_RAD || v >= hi - LIMIT_MARGIN_RAD;
         let at_limit = near(r.joints[0], o.waist_limits) || near(r.joints[1], o.shoulder_limits) || near(r.joints[2], o.elbow_limits);
-        let input =
-            EngageInput { docked: r.docked, buttons, p_m, joints: [r.joints[0], r.joints[1], r.joints[2]], last_force: self.renderer.output(), at_limit };
+        let input = EngageInput {
+            docked: r.docked,
+            buttons,
+            p_m,
+            joints: [r.joints[0], r.joints[1], r.joints[2]],
+            last_force: self.renderer.output(),
+            at_limit,
+            pedal: self.pedal.as_ref().map_or(crate::engage::Pedal::None, |l| l.get()),
+        };
         let engagement = if status == DeviceStatus::Ok { self.engage.tick(&input) } else { self.engage.state() };
         self.indicator.set(engagement);
         StylusState {

@@ -1,6 +1,7 @@
 //! haptic-driver: the 1 kHz device loop (`run`), device discovery (`probe`), evaluators (`eval`).
 
 mod operated;
+mod pedal;
 mod telemetry;
 mod tick;
 
@@ -508,6 +509,11 @@ fn run(
     let (tele, tele_thread) = telemetry::spawn(ipc_cfg.clone(), rt.realtime(), 4096, record, reach, (cfg.answer_wait_us, cfg.answer_wait));
     let mut pipe = Pipeline::new(cfg, info.nominal_max_force_n);
     pipe.indicator = indicator;
+    if cfg.engage.uses_pedal() {
+        let link = haptic_driver::engage::PedalLink::default();
+        pedal::spawn(PathBuf::from(&cfg.engage.pedal_device), cfg.engage.pedal_key, link.clone())?;
+        pipe.pedal = Some(link);
+    }
     let mut tick = Tick::open(&ipc, pipe, tele, cfg.answer_wait_ns(), cfg.answer_wait, cfg.period_ns())?;
     tracing::info!(device = %info.model, rate_hz = cfg.rate_hz, realtime = rt.realtime(), "haptic loop starting");
     let sd = shm_types::notify::Notifier::from_env();
