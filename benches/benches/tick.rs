@@ -233,12 +233,13 @@ impl WholeTick {
 fn stream_profile(name: &str, inputs: &[Input], loops: usize) -> (u64, u64) {
     let youbot = StackConfig::default().robot.youbot;
     let mut w = WholeTick::new(inputs.to_vec());
-    let (mut misses, mut clamped, mut last) = (0u64, 0u64, [f64::NAN; 3]);
+    let (mut misses, mut clamped, mut last, mut held) = (0u64, 0u64, [f64::NAN; 3], 0u64);
     let mut ns = Vec::with_capacity(inputs.len() * loops);
     for _ in 0..inputs.len() * loops {
         let t0 = Instant::now();
         let (_, c) = black_box(w.tick());
         ns.push(t0.elapsed().as_nanos() as u64);
+        held += (c.status != shm_types::MapperStatus::Running as u32) as u64;
         if c.q_s != last {
             misses += 1;
             clamped += robot_proxy::kinematics::ik(&youbot, c.q_s).clamped as u64;
@@ -248,7 +249,7 @@ fn stream_profile(name: &str, inputs: &[Input], loops: usize) -> (u64, u64) {
     ns.sort_unstable();
     let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
     println!(
-        "  {name:<26} {:>6} ticks: Q_s changed on {misses} ({clamped} clamped); per tick p50 {:.2} µs, p90 {:.2}, p99 {:.2}, max {:.1}",
+        "  {name:<26} {:>6} ticks ({held} not running): Q_s changed on {misses} ({clamped} clamped); per tick p50 {:.2} µs, p90 {:.2}, p99 {:.2}, max {:.1}",
         ns.len(),
         q(0.5),
         q(0.9),
