@@ -635,7 +635,7 @@ mod layout_tests {
     #[test]
     fn sizes_and_alignments_are_fixed() {
         assert_eq!((size_of::<Xi>(), align_of::<Xi>()), (40, 8));
-        assert_eq!((size_of::<StylusState>(), align_of::<StylusState>()), (120, 8));
+        assert_eq!((size_of::<StylusState>(), align_of::<StylusState>()), (128, 8));
         assert_eq!((size_of::<ForceCommand>(), align_of::<ForceCommand>()), (120, 8));
         assert_eq!((size_of::<RobotCommand>(), align_of::<RobotCommand>()), (120, 8));
         assert_eq!((size_of::<RobotFeedback>(), align_of::<RobotFeedback>()), (240, 8));

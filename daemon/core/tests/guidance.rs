@@ -76,7 +76,16 @@ impl Probe {
         self.seq += 1;
         let fb = RobotFeedback { seq: self.seq, stamp_ns: self.now, d: scene.d, d_bo: scene.d_bo, d_st: scene.d_st, f_tou: scene.f_tou, ..Default::default() };
         self.mapper.on_feedback(&fb, self.now);
-        let s = StylusState { seq: self.seq, stamp_ns: self.now, status: DeviceStatus::Ok as u32, buttons, p_m: pose.p_m, q_m: pose.q_m, ..Default::default() };
+        let s = StylusState {
+            seq: self.seq,
+            stamp_ns: self.now,
+            status: DeviceStatus::Ok as u32,
+            buttons,
+            engagement: shm_types::Engagement::Engaged as u32,
+            p_m: pose.p_m,
+            q_m: pose.q_m,
+            ..Default::default()
+        };
         self.mapper.on_stylus(&s, self.now);
         self.mapper.step(self.now)
     }
