@@ -260,7 +260,7 @@ impl Default for EngageParams {
         // (choice) 4 mm: within it the base's command is at most k_b·4 mm (6 mm/s at the
         // default k_v = 1.5 /s), a creep, not a start.
         Self {
-            neutral_radius_m: 0.004,
+            neutral_radius_m: shm_types::devices::omni::NEUTRAL_RADIUS_M,
             deadman: ButtonRole::None,
             clutch: ButtonRole::None,
             switch_debounce_ms: 20.0,

@@ -3,7 +3,7 @@ use std::fmt;
 
 /// The top-level sections of the one TOML file the three processes share. Each process reads
 /// the sections it needs and rejects any top-level key not in this list.
-pub const KNOWN_SECTIONS: &[&str] = &["ipc", "haptic", "mapping", "robot", "operator"];
+pub const KNOWN_SECTIONS: &[&str] = &["ipc", "haptic", "mapping", "robot", "operator", "link"];
 
 /// A configuration value that cannot be used, naming its key (`mapping.d1`) and why.
 #[derive(Debug, Clone, PartialEq)]

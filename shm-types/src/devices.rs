@@ -9,6 +9,8 @@ pub mod omni {
     pub const WAIST_LIMITS: [f64; 2] = [-0.98, 0.98];
     pub const SHOULDER_LIMITS: [f64; 2] = [-0.24, 1.57];
     pub const ELBOW_LIMITS: [f64; 2] = [-0.2, 1.95];
+    /// |P_m,xy| at or below this is neutral, m: `haptic.engage.neutral_radius_m`
+    pub const NEUTRAL_RADIUS_M: f64 = 0.004;
 }
 
 /// The youBot arm's joint conventions and limits: `robot.youbot.*`.

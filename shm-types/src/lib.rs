@@ -95,10 +95,13 @@ pub enum MapperStatus {
     /// the stylus is live but not engaged (no hand, docked, clutched, or not yet through
     /// neutral: [`Engagement`]): hold the robot, zero force
     Disengaged = 7,
+    /// the robot's feedback is back after a lost link (silent for `lost_link_ms`): held, zero
+    /// force, until the stylus passes through neutral
+    AwaitNeutral = 8,
 }
 
 impl MapperStatus {
-    pub const ALL: [MapperStatus; 8] = [
+    pub const ALL: [MapperStatus; 9] = [
         MapperStatus::Starting,
         MapperStatus::Running,
         MapperStatus::StylusStale,
@@ -107,6 +110,7 @@ impl MapperStatus {
         MapperStatus::Fault,
         MapperStatus::Stopping,
         MapperStatus::Disengaged,
+        MapperStatus::AwaitNeutral,
     ];
 
     pub fn from_u32(v: u32) -> Option<Self> {
@@ -123,6 +127,7 @@ impl MapperStatus {
             MapperStatus::Fault => "fault",
             MapperStatus::Stopping => "stopping",
             MapperStatus::Disengaged => "disengaged",
+            MapperStatus::AwaitNeutral => "await_neutral",
         }
     }
 

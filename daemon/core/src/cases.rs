@@ -148,11 +148,14 @@ pub struct SupervisionConfig {
     pub robot_stale_ms: f64,
     /// after a hold, references blend back to live values over this time, ms
     pub resume_ms: f64,
+    /// robot feedback silent this long is a lost link: the arm holds too, and once the feedback
+    /// is back the robot resumes only after the stylus passes through neutral, ms
+    pub lost_link_ms: f64,
 }
 
 impl Default for SupervisionConfig {
     fn default() -> Self {
-        Self { stylus_stale_ms: 20.0, robot_stale_ms: 200.0, resume_ms: 300.0 }
+        Self { stylus_stale_ms: 20.0, robot_stale_ms: 200.0, resume_ms: 300.0, lost_link_ms: 1000.0 }
     }
 }
 
@@ -162,8 +165,15 @@ impl SupervisionConfig {
             ("stylus_stale_ms", self.stylus_stale_ms, 2.0, 1000.0),
             ("robot_stale_ms", self.robot_stale_ms, 20.0, 5000.0),
             ("resume_ms", self.resume_ms, 0.0, 10_000.0),
+            ("lost_link_ms", self.lost_link_ms, 20.0, 60_000.0),
         ] {
             shm_types::within(format!("{p}.{k}"), v, lo, hi, "ms")?;
+        }
+        if self.lost_link_ms < self.robot_stale_ms {
+            return Err(ConfigError::new(
+                format!("{p}.lost_link_ms"),
+                format!("{} ms is shorter than robot_stale_ms ({} ms)", self.lost_link_ms, self.robot_stale_ms),
+            ));
         }
         Ok(())
     }

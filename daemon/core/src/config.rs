@@ -126,6 +126,7 @@ struct FileView {
     haptic: serde::de::IgnoredAny,
     robot: serde::de::IgnoredAny,
     operator: serde::de::IgnoredAny,
+    link: serde::de::IgnoredAny,
 }
 
 impl TeleopdConfig {

@@ -18,6 +18,8 @@ pub struct DeviceRanges {
     pub gripper_max: f64,
     /// the most force the haptic driver renders, N: `haptic.render.max_force_n`
     pub render_max_force_n: f64,
+    /// |P_m,xy| at or below this is neutral, m: `haptic.engage.neutral_radius_m`
+    pub neutral_radius_m: f64,
 }
 
 impl Default for DeviceRanges {
@@ -33,6 +35,7 @@ impl DeviceRanges {
         theta_s1: (youbot::DRIVER_MIN[0] + youbot::JOINT_OFFSETS[0], youbot::DRIVER_MAX[0] + youbot::JOINT_OFFSETS[0]),
         gripper_max: youbot::GRIPPER_MAX,
         render_max_force_n: RENDER_MAX_FORCE_N,
+        neutral_radius_m: omni::NEUTRAL_RADIUS_M,
     };
 
     /// Reads the keys from the parsed file (its top-level table). A key that is present but not
@@ -49,6 +52,7 @@ impl DeviceRanges {
             theta_s1: youbot::kinematic_range(&offsets, &min, &max, 0),
             gripper_max: number(root, &["robot", "youbot", "gripper_max"])?.unwrap_or(d.gripper_max),
             render_max_force_n: number(root, &["haptic", "render", "max_force_n"])?.unwrap_or(d.render_max_force_n),
+            neutral_radius_m: number(root, &["haptic", "engage", "neutral_radius_m"])?.unwrap_or(d.neutral_radius_m),
         };
         r.validate()?;
         Ok(r)
@@ -59,7 +63,8 @@ impl DeviceRanges {
         ordered("haptic.omni.waist_limits", self.theta_m1)?;
         ordered("robot.youbot.driver_min", self.theta_s1)?;
         shm_types::positive("robot.youbot.gripper_max", self.gripper_max)?;
-        shm_types::positive("haptic.render.max_force_n", self.render_max_force_n)
+        shm_types::positive("haptic.render.max_force_n", self.render_max_force_n)?;
+        shm_types::positive("haptic.engage.neutral_radius_m", self.neutral_radius_m)
     }
 }
 

@@ -32,6 +32,8 @@ pub struct Mapper {
     stylus_stale_ns: u64,
     robot_stale_ns: u64,
     resume_ns: f64,
+    lost_link_ns: u64,
+    neutral_radius_m: f64,
 
     /// newest samples, each with where its age counts from ([`Sample::age_origin`])
     stylus: Option<(StylusState, u64)>,
@@ -67,6 +69,12 @@ pub struct Mapper {
     engaged: bool,
     /// times the arm mapping was re-anchored
     pub reanchors: u64,
+    /// since when the robot's feedback has been stale, and the arm reference and Q_m then
+    stale_since: Option<(u64, [f64; 3], Option<[f64; 3]>)>,
+    /// a lost link: everything held until the feedback is back and the stylus at neutral
+    await_neutral: bool,
+    /// lost links
+    pub lost_links: u64,
 }
 
 /// A linear 0 → 1 ramp that starts at the first live tick after a hold, so that tick sends
@@ -105,6 +113,8 @@ impl Mapper {
             stylus_stale_ns: (sup.stylus_stale_ms * 1e6) as u64,
             robot_stale_ns: (sup.robot_stale_ms * 1e6) as u64,
             resume_ns: sup.resume_ms * 1e6,
+            lost_link_ns: (sup.lost_link_ms * 1e6) as u64,
+            neutral_radius_m: cfg.devices.neutral_radius_m,
             stylus: None,
             feedback: None,
             status: MapperStatus::Starting,
@@ -126,6 +136,9 @@ impl Mapper {
             engaged_q_m: None,
             engaged: false,
             reanchors: 0,
+            stale_since: None,
+            await_neutral: false,
+            lost_links: 0,
         }
     }
 
@@ -147,6 +160,13 @@ impl Mapper {
     /// re-anchored by how far the stylus moved while disengaged.
     pub fn on_stylus(&mut self, s: &StylusState, now_ns: u64) {
         if s.status != DeviceStatus::Ok as u32 {
+            self.stylus = Some((*s, s.age_origin(now_ns)));
+            return;
+        }
+        // after a lost link the stylus's moves meanwhile are not the operator's intent: nothing
+        // is anchored or pressed until it has been back at neutral (`step`)
+        if self.await_neutral {
+            self.buttons = s.buttons;
             self.stylus = Some((*s, s.age_origin(now_ns)));
             return;
         }
@@ -204,6 +224,9 @@ impl Mapper {
     /// * robot feedback silent beyond `robot_stale_ms` (or none yet) → `RobotStale`: η = 0 and
     ///   F_e = 0 (no driving blind, nothing robot-derived to feel), while the arm keeps following
     ///   the stylus;
+    /// * robot feedback silent beyond `lost_link_ms` → a lost link: `RobotStale` with the arm
+    ///   held too, then, once the feedback is back, `AwaitNeutral` (held) until the stylus is at
+    ///   neutral (|P_m,xy| ≤ `haptic.engage.neutral_radius_m`); the arm mapping re-anchors there;
     /// * an input back after a hold → `Resuming`: Q_s blends from the held value to the live one,
     ///   η and F_e from 0 to theirs, linearly over `resume_ms`, then `Running`;
     /// * outputs that fail the sample checks (a configuration that maps beyond what a sample may
@@ -215,6 +238,22 @@ impl Mapper {
         if !robot_fresh {
             self.robot_ramp.reset();
         }
+        if robot_fresh {
+            self.stale_since = None;
+        } else if self.feedback.is_some() {
+            let (since, q_s, q_m) = *self.stale_since.get_or_insert((now_ns, self.last_q_s, self.engaged_q_m));
+            if !self.await_neutral && now_ns.saturating_sub(since) >= self.lost_link_ns {
+                // A lost link. Take it as lost from its first silent tick (what was sent since
+                // may never have arrived; the robot's deadman holds the arm where it was): hold
+                // the arm reference of then, and re-anchor when the operator is back at neutral,
+                // so that the stylus's moves since do not count.
+                self.await_neutral = true;
+                self.engaged = false;
+                self.last_q_s = q_s;
+                self.engaged_q_m = q_m;
+                self.lost_links += 1;
+            }
+        }
 
         let Some((s, _)) = self.stylus.filter(|_| self.stylus_fresh(now_ns)) else {
             // No live stylus: hold. η = 0, the arm keeps its last reference, no force.
@@ -225,6 +264,14 @@ impl Mapper {
             };
             return self.hold(now_ns);
         };
+        if self.await_neutral {
+            if robot_fresh && s.p_m[0].hypot(s.p_m[1]) <= self.neutral_radius_m {
+                // the next stylus sample re-anchors the arm mapping (it finds `engaged` false)
+                self.await_neutral = false;
+            }
+            self.status = if robot_fresh { MapperStatus::AwaitNeutral } else { MapperStatus::RobotStale };
+            return self.hold(now_ns);
+        }
         if s.engagement != Engagement::Engaged as u32 {
             self.status = MapperStatus::Disengaged;
             return self.hold(now_ns);

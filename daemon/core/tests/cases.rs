@@ -628,7 +628,7 @@ fn outputs_a_receiver_would_reject_become_a_fault_hold() {
 #[test]
 fn supervision_deadlines_come_from_the_configuration() {
     let mut stack = stack(Case::S2);
-    stack.mapping.supervision = SupervisionConfig { stylus_stale_ms: 50.0, robot_stale_ms: 500.0, resume_ms: 0.0 };
+    stack.mapping.supervision = SupervisionConfig { stylus_stale_ms: 50.0, robot_stale_ms: 500.0, resume_ms: 0.0, lost_link_ms: 1000.0 };
     let mut sim = Sim::new(&stack);
     // resume_ms = 0: no blend at all
     sim.tick(Some(HAND), Some(FAR));
@@ -751,4 +751,55 @@ proptest! {
             }
         }
     }
+}
+
+#[test]
+fn after_a_lost_link_the_robot_resumes_only_from_neutral_and_the_arm_takes_up_where_it_stopped() {
+    // C3 in manipulation (Q_s follows Q_m), and S2 (the base follows P_m)
+    let mut sim = Sim::case(Case::C3);
+    sim.settle(HAND, FAR);
+    sim.click(HAND, FAR, buttons::FIRST, 5);
+    let before = sim.run(RESUME_MS + 20, Some(HAND), Some(FAR)).pop().unwrap();
+    assert_eq!(before.command.mode, Mode::Manipulation as u32);
+    // a short drop-out (300 ms): stale, then back without any neutral
+    sim.run(300, Some(HAND), None);
+    let o = sim.run(RESUME_MS + 30, Some(HAND), Some(FAR)).pop().unwrap();
+    assert_eq!(o.command.status, MapperStatus::Running as u32, "a short drop-out is no lost link");
+    // the link dies; once it is found stale the stylus moves 40 mm in reach and stays 30 mm off
+    // neutral. While only stale the arm follows; once lost (1 s) it goes back to where it was
+    // when the feedback went silent, and holds.
+    let moved = Hand { p_m: [0.03, 0.0, 0.0], q_m: [HAND.q_m[0], HAND.q_m[1] + 0.04, HAND.q_m[2]], ..HAND };
+    sim.run(250, Some(HAND), None);
+    let lost = sim.run(1250, Some(moved), None);
+    assert!(lost[..600].iter().all(|o| o.command.status == MapperStatus::RobotStale as u32 && o.command.q_s != before.command.q_s), "stale: the arm follows");
+    assert!(lost[1000..].iter().all(|o| o.command.q_s == before.command.q_s && o.command.mode == Mode::Hold as u32), "lost: held as it was");
+    assert!(lost[1000..].iter().all(|o| o.command.eta == [0.0; 2] && o.force.f_e == [0.0; 3]));
+    assert_eq!(sim.core.lost_links, 1);
+    // the feedback is back; the stylus is still 30 mm out: held, and a press does nothing
+    let gripper = before.command.gripper;
+    let waiting = sim.run(500, Some(Hand { buttons: buttons::SECOND, ..moved }), Some(FAR));
+    assert!(waiting[20..].iter().all(|o| o.command.status == MapperStatus::AwaitNeutral as u32 && o.command.eta == [0.0; 2] && o.force.f_e == [0.0; 3]));
+    assert!(waiting.iter().all(|o| o.command.q_s == before.command.q_s && o.command.gripper == gripper));
+    // at neutral (p_m 2 mm) it resumes; the arm continues from where it stopped, no step
+    let neutral = Hand { p_m: [0.002, 0.0, 0.0], ..moved };
+    let back = sim.run(RESUME_MS + 30, Some(neutral), Some(FAR));
+    assert_eq!(back.last().unwrap().command.status, MapperStatus::Running as u32);
+    for o in &back {
+        close3(o.command.q_s, before.command.q_s, 1e-9, "re-anchored: the 40 mm moved while the link was down do not count");
+    }
+    let further = Hand { q_m: [neutral.q_m[0], neutral.q_m[1] + 0.01, neutral.q_m[2]], ..neutral };
+    let o = sim.run(50, Some(further), Some(FAR)).pop().unwrap();
+    close(o.command.q_s[1] - before.command.q_s[1], 0.01 * TeleopdConfig::default().mapping.gains.k_r, 1e-6, "and it follows the moves from there");
+
+    // S2: the base does not start on the feedback's return, only from neutral
+    let mut sim = Sim::case(Case::S2);
+    let live = sim.settle(HAND, FAR);
+    assert!(live.command.eta[0] > 0.0);
+    sim.run(1200, Some(HAND), None);
+    let waiting = sim.run(300, Some(HAND), Some(FAR));
+    assert!(waiting.iter().all(|o| o.command.eta == [0.0; 2]), "the stylus 36 mm forward: the base waits");
+    let o = sim.run(RESUME_MS + 30, Some(Hand { p_m: [0.0, 0.0, 0.0], ..HAND }), Some(FAR)).pop().unwrap();
+    assert_eq!(o.command.status, MapperStatus::Running as u32);
+    let o = sim.run(100, Some(HAND), Some(FAR)).pop().unwrap();
+    assert!(o.command.eta[0] > 0.0, "and then drives again");
 }

@@ -1,4 +1,4 @@
-//! The whole stack's configuration (one TOML file, all five sections) and the checks that span
+//! The whole stack's configuration (one TOML file, all six sections) and the checks that span
 //! sections: what `teleopd check-config` and the lab tools load.
 
 use haptic_driver::config::HapticConfig;
@@ -9,6 +9,7 @@ use shm_types::{process, ConfigError, IpcConfig};
 use std::path::Path;
 use teleop_core::config::{MappingConfig, TeleopdConfig};
 use teleop_core::devices::DeviceRanges;
+use teleop_link::config::LinkConfig;
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -20,6 +21,8 @@ pub struct StackConfig {
     /// the simulated operator (`haptic_operator`): read by the lab and by haptic-driver's
     /// `--operator` mock, ignored by the other processes
     pub operator: OperatorParams,
+    /// the link between the stations (`teleop-link`): read by the bridges, checked here
+    pub link: LinkConfig,
 }
 
 impl StackConfig {
@@ -40,6 +43,7 @@ impl StackConfig {
         self.mapping.validate("mapping")?;
         self.robot.validate()?;
         self.operator.validate("operator")?;
+        self.link.validate()?;
         self.teleopd().validate()
     }
 
@@ -52,6 +56,7 @@ impl StackConfig {
             theta_s1: robot_proxy::kinematics::kinematic_limits(y)[0],
             gripper_max: y.gripper_max,
             render_max_force_n: self.haptic.render.max_force_n,
+            neutral_radius_m: self.haptic.engage.neutral_radius_m,
         }
     }
 

@@ -179,6 +179,7 @@ struct FileView {
     operator: OperatorParams,
     mapping: serde::de::IgnoredAny,
     robot: serde::de::IgnoredAny,
+    link: serde::de::IgnoredAny,
 }
 
 fn load(path: Option<&Path>, prefix: Option<&str>) -> Result<(IpcConfig, HapticConfig, OperatorParams), ConfigError> {

@@ -100,6 +100,7 @@ struct FileView {
     haptic: serde::de::IgnoredAny,
     mapping: serde::de::IgnoredAny,
     operator: serde::de::IgnoredAny,
+    link: serde::de::IgnoredAny,
     robot: RobotConfig,
 }
 

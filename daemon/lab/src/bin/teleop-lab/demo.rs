@@ -37,6 +37,9 @@ pub struct DemoArgs {
     pub view: Option<SocketAddr>,
     /// the processes' log file (None: in the temporary directory)
     pub log: Option<PathBuf>,
+    /// the two stations apart, linked by Zenoh through an emulated link (None: one host, one
+    /// prefix)
+    pub link: Option<crate::demo_link::LinkArgs>,
 }
 
 /// What the demo prints on stderr: a status line kept in place on a terminal (cleared before
@@ -173,6 +176,8 @@ struct Proc {
     rss_end_kib: Option<u64>,
     /// peak resident memory (VmHWM), KiB, just before stopping
     rss_peak_kib: Option<u64>,
+    /// CPU time used (user + system), s, just before stopping
+    cpu_s: Option<f64>,
 }
 
 /// A field of /proc/<pid>/status in KiB (VmRSS, VmHWM).
@@ -180,6 +185,18 @@ fn proc_status_kib(pid: u32, field: &str) -> Option<u64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let line = text.lines().find(|l| l.starts_with(field))?;
     line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// User + system CPU time of a process, s (/proc/<pid>/stat fields 14 and 15, in clock ticks).
+fn proc_cpu_s(pid: u32) -> Option<f64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // the command name (field 2) may hold spaces; the fields after it do not
+    let rest = text.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?;
+    // SAFETY: sysconf only reads a constant.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (hz > 0).then(|| ticks as f64 / hz as f64)
 }
 
 fn sibling(name: &str) -> Result<PathBuf> {
@@ -203,14 +220,20 @@ struct Output {
     loud: Sender<String>,
 }
 
-fn spawn(name: &'static str, bin: &Path, prefix: &str, config: &Option<PathBuf>, dir: &Path, extra: &[String], out: &Output) -> Result<Proc> {
-    let stats = dir.join(format!("{name}.json"));
-    let mut cmd = Command::new(bin);
-    cmd.arg("run").arg("--prefix").arg(prefix).arg("--stats-json").arg(&stats).arg("--die-with-parent");
-    if let Some(c) = config {
-        cmd.arg("--config").arg(c);
-    }
-    cmd.args(extra).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
+/// A child to start: its name, binary, wrapper (`ip netns exec NS`), arguments, stats file.
+type Spec = (&'static str, PathBuf, Vec<String>, Vec<String>, PathBuf);
+
+/// Starts `bin args` (behind `wrap`, such as `ip netns exec NS`), its output into the log.
+fn spawn_cmd(name: &'static str, bin: &Path, wrap: &[String], args: &[String], stats: PathBuf, out: &Output) -> Result<Proc> {
+    let mut cmd = match wrap.split_first() {
+        Some((w, rest)) => {
+            let mut c = Command::new(w);
+            c.args(rest).arg(bin);
+            c
+        }
+        None => Command::new(bin),
+    };
+    cmd.args(args).stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     let mut child = cmd.spawn().with_context(|| format!("cannot start {}", bin.display()))?;
     if let Some(o) = child.stdout.take() {
         pipe_output(name, o, out.log.clone(), out.loud.clone(), None);
@@ -218,7 +241,7 @@ fn spawn(name: &'static str, bin: &Path, prefix: &str, config: &Option<PathBuf>,
     if let Some(e) = child.stderr.take() {
         pipe_output(name, e, out.log.clone(), out.loud.clone(), None);
     }
-    Ok(Proc { name, child, stats, exit: None, rss_warm_kib: None, rss_end_kib: None, rss_peak_kib: None })
+    Ok(Proc { name, child, stats, exit: None, rss_warm_kib: None, rss_end_kib: None, rss_peak_kib: None, cpu_s: None })
 }
 
 /// The live view: `teleop-lab view` on the demo's prefix. Its first line on stdout names its
@@ -453,10 +476,51 @@ pub fn run(args: DemoArgs) -> Result<i32> {
 
     let t_spawn = Instant::now();
     let mut procs = Vec::new();
-    let specs: [(&'static str, &PathBuf, &Vec<String>); 3] =
-        [("robot-proxy", &bins[0], &args.robot_args), ("teleopd", &bins[1], &args.mapping_args), ("haptic-driver", &bins[2], &args.haptic_args)];
-    for (name, bin, extra) in specs {
-        match spawn(name, bin, &prefix, &args.config, &dir, extra, &out) {
+    let link = match &args.link {
+        Some(l) => {
+            let plan = sibling("teleop-link").and_then(|b| crate::demo_link::prepare(&b, &prefix, &dir, l, &mut |m| console.say(m)).map(|p| (b, p)));
+            match plan {
+                Ok(p) => Some(p),
+                Err(e) => {
+                    if let Some(v) = view.as_mut() {
+                        v.stop();
+                    }
+                    return Err(e);
+                }
+            }
+        }
+        None => None,
+    };
+    if let Some((_, plan)) = &link {
+        console.say(&format!("demo: the stations {}", plan.how));
+    }
+    let robot_prefix = link.as_ref().map_or(prefix.clone(), |(_, p)| p.robot_prefix.clone());
+    let robot_wrap = link.as_ref().and_then(|(_, p)| p.netns.as_ref()).map(|n| n.wrap(1)).unwrap_or_default();
+    let operator_wrap = link.as_ref().and_then(|(_, p)| p.netns.as_ref()).map(|n| n.wrap(0)).unwrap_or_default();
+    let mut specs: Vec<Spec> = Vec::new();
+    let stack_args = |name: &str, pfx: &str, extra: &[String]| -> (Vec<String>, PathBuf) {
+        let stats = dir.join(format!("{name}.json"));
+        let mut a: Vec<String> =
+            vec!["run".into(), "--prefix".into(), pfx.into(), "--stats-json".into(), stats.display().to_string(), "--die-with-parent".into()];
+        if let Some(c) = &args.config {
+            a.extend(["--config".into(), c.display().to_string()]);
+        }
+        a.extend(extra.iter().cloned());
+        (a, stats)
+    };
+    let (a, st) = stack_args("robot-proxy", &robot_prefix, &args.robot_args);
+    specs.push(("robot-proxy", bins[0].clone(), robot_wrap, a, st));
+    if let Some((bin, plan)) = &link {
+        for (name, wrap, a, st) in &plan.procs {
+            specs.push((name, bin.clone(), wrap.clone(), a.clone(), st.clone()));
+        }
+    }
+    let (a, st) = stack_args("teleopd", &prefix, &args.mapping_args);
+    specs.push(("teleopd", bins[1].clone(), operator_wrap.clone(), a, st));
+    let (a, st) = stack_args("haptic-driver", &prefix, &args.haptic_args);
+    specs.push(("haptic-driver", bins[2].clone(), operator_wrap, a, st));
+    for (name, bin, wrap, a, st) in specs {
+        match spawn_cmd(name, &bin, &wrap, &a, st, &out) {
             Ok(p) => procs.push(p),
             Err(e) => {
                 stop_all(&mut procs);
@@ -555,9 +619,10 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     for p in procs.iter_mut().filter(|p| p.exit.is_none()) {
         p.rss_end_kib = proc_status_kib(p.child.id(), "VmRSS:");
         p.rss_peak_kib = proc_status_kib(p.child.id(), "VmHWM:");
+        p.cpu_s = proc_cpu_s(p.child.id());
     }
     let stopped_cleanly = stop_all(&mut procs);
-    let leftovers = leftover_nodes(&prefix);
+    let leftovers = leftover_nodes(&prefix) + if robot_prefix != prefix { leftover_nodes(&robot_prefix) } else { 0 };
     // what the processes said while stopping
     std::thread::sleep(Duration::from_millis(50));
     for line in loud.try_iter() {
@@ -568,6 +633,11 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     if let Some(t) = task {
         summary["task"] = t.to_json();
     }
+    if let Some((_, plan)) = &link {
+        let st = |n: &str| procs.iter().find(|p| p.name == n).map(read_stats).unwrap_or(Value::Null);
+        summary["link"] = crate::demo_link::summary(&st("link-operator"), &st("link-robot"), &st("relay"), &plan.how);
+    }
+    drop(link);
     if operator_stopped {
         let why = summary["operator"]["gave_up"].as_str().unwrap_or("no reason given").to_string();
         console.say(&format!("demo: the operator gave up after {elapsed:.1} s: {why}"));
@@ -660,7 +730,9 @@ fn summarise(seconds: f64, procs: &[Proc], clean: bool) -> Value {
     let mut processes = serde_json::Map::new();
     for p in procs {
         let growth = p.rss_end_kib.zip(p.rss_warm_kib).map(|(e, w)| e as i64 - w as i64);
-        processes.insert(p.name.into(), json!({ "exit": p.exit, "rss_peak_kib": p.rss_peak_kib, "rss_growth_kib": growth }));
+        let cpu = p.cpu_s.map(|c| c / seconds.max(1e-9));
+        processes
+            .insert(p.name.into(), json!({ "exit": p.exit, "rss_peak_kib": p.rss_peak_kib, "rss_growth_kib": growth, "cpu_s": p.cpu_s, "cpu_share": cpu }));
     }
     let haptic = stats.iter().find(|(n, _)| *n == "haptic-driver").map(|(_, v)| v["haptic_loop"].clone()).unwrap_or(Value::Null);
     let mut summary = json!({
@@ -699,6 +771,22 @@ fn print_summary(s: &Value) {
         eprintln!(
             "  haptic loop     {} ticks, period p50 {} us p99 {} us max {} us, {} overruns",
             h["ticks"], h["period_us"]["p50"], h["period_us"]["p99"], h["period_us"]["max"], h["overruns"]
+        );
+    }
+    let l = &s["link"];
+    if !l.is_null() {
+        let n = |k: &str| l[k].as_f64().unwrap_or(f64::NAN);
+        eprintln!(
+            "  link            RTT p50 {:.1} ms p99 {:.1} ms, probes lost {:.1} %, datagrams lost {:.1} % up {:.1} % down, clock offset {:.3} ms, {} dropped as stale, commands {:.1} ms old on arrival (p50), {} link-down events",
+            n("rtt_ms_p50"),
+            n("rtt_ms_p99"),
+            100.0 * n("probe_loss"),
+            100.0 * n("datagram_loss_up"),
+            100.0 * n("datagram_loss_down"),
+            n("clock_offset_ms"),
+            l["dropped_stale"],
+            n("command_age_ms_p50"),
+            l["down_events"]
         );
     }
     let f = &s["feel"];

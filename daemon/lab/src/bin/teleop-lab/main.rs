@@ -3,6 +3,7 @@
 //! mapping process itself links none of this.
 
 mod demo;
+mod demo_link;
 mod study;
 mod task_report;
 mod view;
@@ -28,6 +29,11 @@ struct Common {
     /// service-name prefix, overriding `ipc.prefix`
     #[arg(long)]
     prefix: Option<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum LinkArg {
+    Zenoh,
 }
 
 #[derive(Subcommand)]
@@ -78,6 +84,23 @@ enum Cmd {
         /// too), default: teleop-demo-<prefix>.log in the temporary directory
         #[arg(long, value_name = "FILE")]
         log: Option<PathBuf>,
+        /// `zenoh`: the robot's station apart from the operator's, their channels carried by
+        /// `teleop-link` bridges through an emulated link (as root, each station in a network
+        /// namespace of its own)
+        #[arg(long, value_enum)]
+        link: Option<LinkArg>,
+        /// with `--link zenoh`: the round trip the link adds, ms
+        #[arg(long, default_value_t = 0.0, requires = "link")]
+        rtt_ms: f64,
+        /// with `--link zenoh`: jitter about each way's delay, ± ms
+        #[arg(long, default_value_t = 0.0, requires = "link")]
+        jitter_ms: f64,
+        /// with `--link zenoh`: the share of datagrams lost each way, 0..1
+        #[arg(long, default_value_t = 0.0, requires = "link")]
+        loss: f64,
+        /// with `--link zenoh`: both stations on this host's loopback even as root
+        #[arg(long, requires = "link")]
+        link_loopback: bool,
     },
     /// Serve the live view of the task in the browser: the stack's samples as they come, or a
     /// recording with pause, speed and seek.
@@ -298,7 +321,26 @@ fn main() {
     let cli = Cli::parse();
     process::init_logging("teleopd");
     let code = match cli.cmd {
-        Cmd::Demo { common, case, record, seconds, stylus, summary_json, robot, ros_master, world, guarded, view, no_view, log } => {
+        Cmd::Demo {
+            common,
+            case,
+            record,
+            seconds,
+            stylus,
+            summary_json,
+            robot,
+            ros_master,
+            world,
+            guarded,
+            view,
+            no_view,
+            log,
+            link,
+            rtt_ms,
+            jitter_ms,
+            loss,
+            link_loopback,
+        } => {
             match load_case(&common, case) {
                 Ok(cfg) => {
                     let sim = matches!(robot, RobotArg::Sim);
@@ -353,6 +395,7 @@ fn main() {
                         task: sim,
                         view: (!no_view).then_some(view),
                         log,
+                        link: link.map(|LinkArg::Zenoh| demo_link::LinkArgs { rtt_ms, jitter_ms, loss, netns: !link_loopback }),
                     })
                     .unwrap_or_else(|e| {
                         eprintln!("teleopd demo: {e:#}");

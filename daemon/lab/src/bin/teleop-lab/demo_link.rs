@@ -1,0 +1,214 @@
+//! `teleopd demo --link zenoh`: the two stations apart. The robot's station (robot-proxy and
+//! its bridge) gets an iceoryx2 prefix of its own, as another host would have, and the operator's
+//! (haptic-driver, teleopd, its bridge, the view) the demo's. Between the bridges runs the
+//! user-space relay with the asked delay, jitter and loss. As root, each station also gets a
+//! network namespace of its own, joined by a veth pair; the view stays in the host's, so that a
+//! browser here can reach it.
+
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use teleop_link::model::LinkParams;
+
+#[derive(Debug, Clone)]
+pub struct LinkArgs {
+    pub rtt_ms: f64,
+    pub jitter_ms: f64,
+    pub loss: f64,
+    /// a network namespace per station when root (false: both on this host's loopback)
+    pub netns: bool,
+}
+
+impl LinkArgs {
+    pub fn params(&self) -> Result<LinkParams> {
+        LinkParams::from_rtt_ms(self.rtt_ms, self.jitter_ms, self.loss).map_err(|e| anyhow::anyhow!("--rtt-ms/--jitter-ms/--loss: {e}"))
+    }
+}
+
+/// Two namespaces and the veth pair between them; removed on drop.
+pub struct Netns {
+    pub names: [String; 2],
+    /// the robot station's address on the veth
+    pub robot_ip: String,
+}
+
+fn ip(args: &[&str]) -> Result<()> {
+    let out = Command::new("ip").args(args).output().context("cannot run `ip` (iproute2)")?;
+    if !out.status.success() {
+        bail!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(())
+}
+
+impl Netns {
+    /// `tag` keeps two demos apart (the demo's pid).
+    pub fn create(tag: u32) -> Result<Self> {
+        let (op, rb) = (format!("tlo{tag}"), format!("tlr{tag}"));
+        let (va, vb) = (format!("tlo{tag}v"), format!("tlr{tag}v"));
+        let net = format!("10.{}.{}", 200 + (tag / 250) % 50, tag % 250);
+        let ns = Netns { names: [op.clone(), rb.clone()], robot_ip: format!("{net}.2") };
+        ip(&["netns", "add", &op])?;
+        ip(&["netns", "add", &rb])?;
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+        ip(&["link", "set", &va, "netns", &op])?;
+        ip(&["link", "set", &vb, "netns", &rb])?;
+        for (n, v, a) in [(&op, &va, format!("{net}.1/30")), (&rb, &vb, format!("{net}.2/30"))] {
+            ip(&["-n", n, "addr", "add", &a, "dev", v])?;
+            ip(&["-n", n, "link", "set", v, "up"])?;
+            ip(&["-n", n, "link", "set", "lo", "up"])?;
+        }
+        Ok(ns)
+    }
+
+    /// The command prefix that runs a program in station `i` (0 operator, 1 robot).
+    pub fn wrap(&self, i: usize) -> Vec<String> {
+        vec!["ip".into(), "netns".into(), "exec".into(), self.names[i].clone()]
+    }
+}
+
+impl Drop for Netns {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = Command::new("ip").args(["netns", "del", n]).output();
+        }
+    }
+}
+
+/// A UDP port P with P + 1 free too, on `host`.
+fn port_pair(host: &str) -> Result<u16> {
+    for _ in 0..100 {
+        let a = UdpSocket::bind((host, 0))?;
+        let p = a.local_addr()?.port();
+        if p < 65_000 && UdpSocket::bind((host, p + 1)).is_ok() {
+            return Ok(p);
+        }
+    }
+    bail!("no two free UDP ports in a row on {host}")
+}
+
+/// Everything the stations and the relay are started with.
+pub struct Plan {
+    pub robot_prefix: String,
+    pub netns: Option<Netns>,
+    /// (name, wrapper, arguments of `teleop-link`, stats file)
+    pub procs: Vec<(&'static str, Vec<String>, Vec<String>, PathBuf)>,
+    pub how: String,
+}
+
+/// Certificates for this run, the bridges' `[link]`, the namespaces (as root, when asked).
+pub fn prepare(link_bin: &Path, prefix: &str, dir: &Path, a: &LinkArgs, say: &mut dyn FnMut(&str)) -> Result<Plan> {
+    let p = a.params()?;
+    let netns = if a.netns && unsafe { libc::geteuid() } == 0 {
+        match Netns::create(std::process::id()) {
+            Ok(n) => Some(n),
+            Err(e) => {
+                say(&format!("demo: no network namespaces ({e:#}); both stations on this host's loopback"));
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let robot_host = netns.as_ref().map_or("127.0.0.1".to_string(), |n| n.robot_ip.clone());
+    let certs = dir.join("certs");
+    let _ = std::fs::remove_dir_all(&certs);
+    let st = Command::new(link_bin)
+        .args(["certs", "--out"])
+        .arg(&certs)
+        .args(["--robot-host", "127.0.0.1", "--robot-host", &robot_host])
+        .output()
+        .context("teleop-link certs")?;
+    if !st.status.success() {
+        bail!("teleop-link certs: {}", String::from_utf8_lossy(&st.stderr).trim());
+    }
+    // ports: the robot's on its own address (a fresh namespace has them all), the relay's here
+    let robot_port = if netns.is_some() { 7447 } else { port_pair("127.0.0.1")? };
+    let relay_port = port_pair("127.0.0.1")?;
+    let c = |f: &str| certs.join(f).display().to_string();
+    let text = format!(
+        "[ipc]\nprefix = \"{prefix}\"\n[link]\nkey_prefix = \"{prefix}\"\nrobot_listen = \"{robot_host}:{robot_port}\"\nrobot_endpoint = \"127.0.0.1:{relay_port}\"\nca = \"{}\"\n\
+         [link.operator]\ncertificate = \"{}\"\nprivate_key = \"{}\"\ncommon_name = \"operator\"\n\
+         [link.robot]\ncertificate = \"{}\"\nprivate_key = \"{}\"\ncommon_name = \"robot\"\n",
+        c("ca.pem"),
+        c("operator.pem"),
+        c("operator.key"),
+        c("robot.pem"),
+        c("robot.key")
+    );
+    let config = dir.join("link.toml");
+    std::fs::write(&config, text)?;
+    let robot_prefix = format!("{prefix}r");
+    let cfg = config.display().to_string();
+    let wrap = |i: usize| netns.as_ref().map(|n| n.wrap(i)).unwrap_or_default();
+    let stats = |n: &str| dir.join(format!("{n}.json"));
+    let s = |x: &PathBuf| x.display().to_string();
+    let fwd = |a: u16, b: u16| format!("127.0.0.1:{a}={robot_host}:{b}");
+    let bridge = |side: &str, pfx: &str, st: &PathBuf| -> Vec<String> {
+        ["bridge", "--side", side, "--config", &cfg, "--prefix", pfx, "--stats-json", &s(st), "--die-with-parent"].iter().map(|x| x.to_string()).collect()
+    };
+    let relay: Vec<String> = [
+        "relay".to_string(),
+        "--forward".into(),
+        fwd(relay_port, robot_port),
+        "--forward".into(),
+        fwd(relay_port + 1, robot_port + 1),
+        "--rtt-ms".into(),
+        a.rtt_ms.to_string(),
+        "--jitter-ms".into(),
+        a.jitter_ms.to_string(),
+        "--loss".into(),
+        a.loss.to_string(),
+        "--stats-json".into(),
+        s(&stats("relay")),
+        "--die-with-parent".into(),
+    ]
+    .into();
+    let procs = vec![
+        ("link-robot", wrap(1), bridge("robot", &robot_prefix, &stats("link-robot")), stats("link-robot")),
+        ("relay", wrap(0), relay, stats("relay")),
+        ("link-operator", wrap(0), bridge("operator", prefix, &stats("link-operator")), stats("link-operator")),
+    ];
+    let how = format!(
+        "{} apart ({}), round trip +{} ms ± {} ms each way, {:.1} % lost each way",
+        if netns.is_some() { "in two network namespaces" } else { "on this host's loopback" },
+        netns.as_ref().map_or("no root, or --link-loopback".to_string(), |n| format!("{} and {}", n.names[0], n.names[1])),
+        p.delay_ns as f64 * 2e-6,
+        p.jitter_ns as f64 * 1e-6,
+        p.loss * 100.0
+    );
+    Ok(Plan { robot_prefix, netns, procs, how })
+}
+
+/// The link's part of the summary, from the bridges' and the relay's statistics.
+pub fn summary(operator: &Value, robot: &Value, relay: &Value, how: &str) -> Value {
+    let stale = |v: &Value| -> u64 {
+        v["inbound"].as_array().map_or(0, |a| a.iter().map(|c| c["too_old"].as_u64().unwrap_or(0) + c["stale_order"].as_u64().unwrap_or(0)).sum())
+            + v["queue_full"].as_u64().unwrap_or(0)
+    };
+    let relayed = |dir: &str, k: &str| relay.as_array().map_or(0, |a| a.iter().map(|p| p[dir][k].as_u64().unwrap_or(0)).sum::<u64>());
+    let share = |dir: &str| {
+        let (l, n) = (relayed(dir, "lost"), relayed(dir, "passed") + relayed(dir, "lost"));
+        if n > 0 {
+            l as f64 / n as f64
+        } else {
+            0.0
+        }
+    };
+    let cmd = robot["inbound"].as_array().and_then(|a| a.iter().find(|c| c["channel"] == "robot_command")).cloned().unwrap_or(Value::Null);
+    json!({
+        "how": how,
+        "rtt_ms_p50": operator["rtt_ms_p50"],
+        "rtt_ms_p99": operator["rtt_ms_p99"],
+        "probe_loss": operator["probe_loss"],
+        "datagram_loss_up": share("up"),
+        "datagram_loss_down": share("down"),
+        "clock_offset_ms": operator["clock_offset_ms"],
+        "dropped_stale": stale(operator) + stale(robot),
+        "commands_received": cmd["accepted"],
+        "command_age_ms_p50": cmd["age_ms_p50"],
+        "command_age_ms_p99": cmd["age_ms_p99"],
+        "down_events": operator["down_events"].as_u64().unwrap_or(0) + robot["down_events"].as_u64().unwrap_or(0),
+    })
+}
