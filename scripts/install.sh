@@ -34,7 +34,7 @@ if [ "$GUARD" = 1 ]; then
   MAIN_UNIT=teleop-guard.service
   BUILD=(-p robot-proxy)
 else
-  BINARIES=(haptic-driver teleopd robot-proxy teleop-lab)
+  BINARIES=(haptic-driver teleopd robot-proxy teleop-lab teleop-link)
   UNIT_FILES=(teleop.target teleop-haptic.service teleop-mapping.service teleop-robot.service teleop-view.service)
   MAIN_UNIT=teleop.target
   BUILD=(--workspace)

@@ -2,7 +2,8 @@
 # The whole test suite on a fresh Debian (bookworm) machine, as root: installs what the build
 # and the tests need (scripts/setup.sh's compiler, make and perl; a ROS 1 master and tools from
 # Debian's packages; cyclictest; systemd-analyze; Chromium, its WebDriver and Selenium for the
-# live view's browser test; PyPI's `mcap` reader in a virtual environment), builds every binary,
+# live view's browser test; iproute2 for the stations' network namespaces; PyPI's `mcap`
+# reader in a virtual environment), builds every binary,
 # checks formatting and lints, runs every test.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,7 +11,7 @@ cd "$(dirname "$0")/.."
 # Debian packages the tests use (the build's own come from setup.sh).
 ./scripts/setup.sh python3 python3-venv python3-rosmaster python3-rostopic python3-rospy \
   python3-genpy python3-genmsg python3-std-msgs python3-geometry-msgs python3-sensor-msgs python3-nav-msgs \
-  rt-tests systemd chromium chromium-driver python3-selenium
+  rt-tests systemd chromium chromium-driver python3-selenium iproute2
 
 # A reader of MCAP that nobody here wrote: PyPI's `mcap`, in a venv beside the build.
 target=${CARGO_TARGET_DIR:-target}

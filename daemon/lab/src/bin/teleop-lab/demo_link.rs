@@ -19,6 +19,9 @@ pub struct LinkArgs {
     pub loss: f64,
     /// a network namespace per station when root (false: both on this host's loopback)
     pub netns: bool,
+    /// the configuration's `[link]` (its rates and limits; the demo sets the addresses and
+    /// makes the certificates)
+    pub base: teleop_link::config::LinkConfig,
 }
 
 impl LinkArgs {
@@ -127,18 +130,23 @@ pub fn prepare(link_bin: &Path, prefix: &str, dir: &Path, a: &LinkArgs, say: &mu
     let robot_port = if netns.is_some() { 7447 } else { port_pair("127.0.0.1")? };
     let relay_port = port_pair("127.0.0.1")?;
     let c = |f: &str| certs.join(f).display().to_string();
-    let text = format!(
-        "[ipc]\nprefix = \"{prefix}\"\n[link]\nkey_prefix = \"{prefix}\"\nrobot_listen = \"{robot_host}:{robot_port}\"\nrobot_endpoint = \"127.0.0.1:{relay_port}\"\nca = \"{}\"\n\
-         [link.operator]\ncertificate = \"{}\"\nprivate_key = \"{}\"\ncommon_name = \"operator\"\n\
-         [link.robot]\ncertificate = \"{}\"\nprivate_key = \"{}\"\ncommon_name = \"robot\"\n",
-        c("ca.pem"),
-        c("operator.pem"),
-        c("operator.key"),
-        c("robot.pem"),
-        c("robot.key")
-    );
+    let mut link = a.base.clone();
+    link.key_prefix = prefix.to_owned();
+    link.robot_listen = format!("{robot_host}:{robot_port}");
+    link.robot_endpoint = format!("127.0.0.1:{relay_port}");
+    link.ca = c("ca.pem");
+    link.verify_name = true;
+    for (st, n) in [(&mut link.operator, "operator"), (&mut link.robot, "robot")] {
+        st.certificate = c(&format!("{n}.pem"));
+        st.private_key = c(&format!("{n}.key"));
+        st.common_name = n.to_owned();
+    }
+    #[derive(serde::Serialize)]
+    struct File<'a> {
+        link: &'a teleop_link::config::LinkConfig,
+    }
     let config = dir.join("link.toml");
-    std::fs::write(&config, text)?;
+    std::fs::write(&config, toml::to_string(&File { link: &link })?)?;
     let robot_prefix = format!("{prefix}r");
     let cfg = config.display().to_string();
     let wrap = |i: usize| netns.as_ref().map(|n| n.wrap(i)).unwrap_or_default();

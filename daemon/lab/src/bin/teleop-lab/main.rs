@@ -395,7 +395,7 @@ fn main() {
                         task: sim,
                         view: (!no_view).then_some(view),
                         log,
-                        link: link.map(|LinkArg::Zenoh| demo_link::LinkArgs { rtt_ms, jitter_ms, loss, netns: !link_loopback }),
+                        link: link.map(|LinkArg::Zenoh| demo_link::LinkArgs { rtt_ms, jitter_ms, loss, netns: !link_loopback, base: cfg.link.clone() }),
                     })
                     .unwrap_or_else(|e| {
                         eprintln!("teleopd demo: {e:#}");
