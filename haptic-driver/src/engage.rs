@@ -318,9 +318,9 @@ const HISTORY: usize = 2 * MAX_SPAN + 1;
 const REST_SPEED: f64 = 0.01;
 /// A released stylus must lie still this long before a move counts as a hand's, ms.
 const REST_MS: f64 = 100.0;
-/// Energy a released stylus may seem to gain without a hand (the estimate's rotor inertia and
-/// the motion still under way when the force went), J: 0.5 mJ, 0.1 m/s at 0.1 kg.
-const REGRAB_SLACK_J: f64 = 5e-4;
+/// How far a released stylus may rise without a hand (the motion still under way when the hand
+/// let go: 0.1 m/s upward coasts 0.5 mm), m.
+const REGRAB_SLACK_M: f64 = 1e-3;
 /// How long a suspected release is checked with the force off, ms (choice): longer than a
 /// hand's stroke keeps a near-constant acceleration (a minimum-jerk stroke of 10 cm, the most
 /// the Omni's workspace allows, stays within 1.5 m/s² of a 4.5 m/s² peak for under 100 ms),
@@ -382,8 +382,8 @@ pub struct Presence {
     len: usize,
     /// consecutive ticks that moved as a free stylus does
     free_ticks: u32,
-    /// released: the lowest energy ½·m·v² + W·z seen since, J
-    lowest_energy: Option<f64>,
+    /// released: the lowest height z seen since, m
+    lowest_z: Option<f64>,
     check_ticks: u32,
     hand: HandSeen,
     /// released: where the stylus lies (once it has lain still long enough), and for how long
@@ -409,7 +409,7 @@ impl Presence {
             head: 0,
             len: 0,
             free_ticks: 0,
-            lowest_energy: None,
+            lowest_z: None,
             hand: HandSeen::Present,
             check_ticks: ((CHECK_MS / tick_ms).round() as u32).max(1),
             rest: None,
@@ -458,8 +458,7 @@ impl Presence {
             return false;
         }
         let dt = h as f64 * self.tick_ms * 1e-3;
-        let (x0, x1, x2) = (self.pos[self.back(2 * h)], self.pos[self.back(h)], self.pos[self.back(0)]);
-        let v: [f64; 3] = std::array::from_fn(|i| (x2[i] - x0[i]) / (2.0 * dt));
+        let (x1, x2) = (self.pos[self.back(h)], self.pos[self.back(0)]);
         let speed = norm(std::array::from_fn(|i| (x2[i] - x1[i]) / dt));
         // the arm alone over the window, in joint space (no J̇·q̇ to model): the mean force (its
         // ticks 1..2h, each force acting after its position), the weight, the joints' friction
@@ -476,7 +475,6 @@ impl Presence {
         // compared at the tip, in m/s²
         let free_n = (jac * free_qdd).norm();
         let off = (jac * (qdd - free_qdd)).norm();
-        let m = self.arm.tip_mass_kg;
         let tol = self.p.release_tolerance_abs.min(self.p.release_tolerance * free_n);
         let powered = !at_limit && free_n >= self.p.min_free_accel;
         match self.hand {
@@ -502,7 +500,7 @@ impl Presence {
                 }
                 if ticks + 1 >= self.check_ticks {
                     self.hand = HandSeen::Absent;
-                    (self.rest, self.still_ticks, self.lowest_energy) = (None, 0, None);
+                    (self.rest, self.still_ticks, self.lowest_z) = (None, 0, None);
                     counters.presence_lost += 1;
                     return true;
                 }
@@ -511,12 +509,13 @@ impl Presence {
             }
             HandSeen::Absent => {}
         }
-        // released, the force off: the stylus's energy ½·m·v² + W·z can only fall (friction,
-        // its limits), so a rise is a hand's work; or a hand moves it from where it came to rest
-        let energy = 0.5 * m * norm(v).powi(2) + self.arm.tip_weight_n * p_m[2];
-        let lowest = self.lowest_energy.get_or_insert(energy);
-        *lowest = lowest.min(energy);
-        let lifted = energy - *lowest > self.arm.tip_weight_n * self.p.regrab_mm * 1e-3 + REGRAB_SLACK_J;
+        // released, the force off: the stylus can only sink (its weight, friction, its limits),
+        // so rising regrab_mm above the lowest it has been is a hand's work; or a hand moves it
+        // from where it came to rest. Heights, not the energy ½·m·v² + W·z: a velocity from
+        // positions over the nominal tick misreads a late tick as a burst of kinetic energy.
+        let lowest = self.lowest_z.get_or_insert(p_m[2]);
+        *lowest = lowest.min(p_m[2]);
+        let lifted = p_m[2] - *lowest > self.p.regrab_mm * 1e-3 + REGRAB_SLACK_M;
         if speed < REST_SPEED {
             // at rest (a slow creep moves the rest point with it)
             self.still_ticks = self.still_ticks.saturating_add(1);
