@@ -67,7 +67,12 @@ pub struct OutCounts {
     pub put_errors: u64,
 }
 
-struct Out<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> {
+/// A sample type the bridge carries: plain bytes on the wire, a header, a stamp to rewrite, an
+/// iceoryx2 payload.
+trait Carried: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend {}
+impl<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> Carried for T {}
+
+struct Out<T: Carried> {
     channel: Channel,
     sub: Sub<T>,
     publisher: Publisher<'static>,
@@ -85,7 +90,7 @@ trait Outlet {
     fn counts(&self) -> OutCounts;
 }
 
-impl<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> Outlet for Out<T> {
+impl<T: Carried> Outlet for Out<T> {
     fn tick(&mut self, now: u64, host: HostClock) {
         while let Ok(Some(s)) = self.sub.receive() {
             if self.pending.replace(*s).is_some() {
@@ -113,7 +118,7 @@ impl<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCop
     }
 }
 
-struct In<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> {
+struct In<T: Carried> {
     publisher: Pub<T>,
     inlet: Inlet,
     ages: hdrhistogram::Histogram<u64>,
@@ -127,7 +132,7 @@ trait InletPort {
     fn last_refusal(&self) -> Option<Refused>;
 }
 
-impl<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> InletPort for In<T> {
+impl<T: Carried> InletPort for In<T> {
     fn take(&mut self, frame: &[u8], h: &Header, host: HostClock, clock: &ClockSync) {
         let now = now_ns();
         match self.inlet.admit::<T>(frame, h, host.to_host(now), clock) {
@@ -187,7 +192,7 @@ pub struct OutStats {
 }
 
 /// What the bridge reports when it stops.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct Stats {
     pub side: &'static str,
     pub seconds: f64,
@@ -227,13 +232,7 @@ fn publisher(session: &zenoh::Session, key: String, best_effort: bool, express: 
         .map_err(|e| anyhow!("zenoh publisher `{key}`: {e}"))
 }
 
-fn out<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-    ipc: &Ipc,
-    session: &zenoh::Session,
-    cfg: &LinkConfig,
-    c: Channel,
-    period_ns: u64,
-) -> Result<Box<dyn Outlet>> {
+fn out<T: Carried>(ipc: &Ipc, session: &zenoh::Session, cfg: &LinkConfig, c: Channel, period_ns: u64) -> Result<Box<dyn Outlet>> {
     Ok(Box::new(Out::<T> {
         channel: c,
         sub: ipc.subscriber::<T>(&c.service(&ipc.names))?,
@@ -247,11 +246,7 @@ fn out<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroC
     }))
 }
 
-fn inp<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-    ipc: &Ipc,
-    cfg: &LinkConfig,
-    c: Channel,
-) -> Result<Box<dyn InletPort>> {
+fn inp<T: Carried>(ipc: &Ipc, cfg: &LinkConfig, c: Channel) -> Result<Box<dyn InletPort>> {
     Ok(Box::new(In::<T> {
         publisher: ipc.publisher::<T>(&c.service(&ipc.names))?,
         inlet: Inlet::new((cfg.max_age_ms * 1e6) as u64),
@@ -283,24 +278,7 @@ fn open(zcfg: zenoh::Config) -> Result<Option<zenoh::Session>> {
 
 impl Stats {
     fn stopped_before_connecting(side: Side) -> Self {
-        Stats {
-            side: side.name(),
-            seconds: 0.0,
-            clock_offset_ms: None,
-            rtt_ms_p50: None,
-            rtt_ms_p99: None,
-            probes_sent: 0,
-            probes_answered: 0,
-            probe_loss: 0.0,
-            probes_refused: 0,
-            answered_for_peer: 0,
-            bad_probes: 0,
-            malformed: 0,
-            queue_full: 0,
-            down_events: 0,
-            inbound: Vec::new(),
-            outbound: Vec::new(),
-        }
+        Stats { side: side.name(), ..Default::default() }
     }
 }
 
