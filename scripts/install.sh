@@ -35,7 +35,7 @@ if [ "$GUARD" = 1 ]; then
   BUILD=(-p robot-proxy)
 else
   BINARIES=(haptic-driver teleopd robot-proxy teleop-lab teleop-link)
-  UNIT_FILES=(teleop.target teleop-haptic.service teleop-mapping.service teleop-robot.service teleop-view.service)
+  UNIT_FILES=(teleop.target teleop-haptic.service teleop-mapping.service teleop-robot.service teleop-view.service teleop-link@.service)
   MAIN_UNIT=teleop.target
   BUILD=(--workspace)
 fi

@@ -142,7 +142,8 @@ impl_sample!(
     crate::SimTruth,
     crate::LaserScan,
     crate::SimWorld,
-    crate::SimRoom
+    crate::SimRoom,
+    crate::LinkStatus
 );
 
 impl Sample for crate::HapticStats {

@@ -585,6 +585,52 @@ impl SimRoom {
     }
 }
 
+/// teleop-link's bridge → the view, twice a second: the link to the other station as this
+/// station's bridge sees it (what the person at the view should know of the delay).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+#[repr(C)]
+#[type_name("teleop_LinkStatus_v1")]
+pub struct LinkStatus {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    /// 1 while the other station answers its probes
+    pub up: u32,
+    /// 0 the operator's station, 1 the robot's
+    pub side: u32,
+    /// the newest probe's round trip, and the smallest of the recent ones (the path without
+    /// queues), ms
+    pub rtt_ms: f64,
+    pub rtt_min_ms: f64,
+    /// share of the recent probes (the last 50) not answered, 0..1
+    pub loss: f64,
+    /// the other station's clock minus this one's, ms
+    pub offset_ms: f64,
+    /// the pacing's share of the configured rates, 0..1, and the queue this side built, ms
+    pub pace_scale: f64,
+    pub queue_ms: f64,
+    /// samples from the link refused (malformed, stale, too old, …) since the start
+    pub refused: u64,
+}
+
+impl LinkStatus {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for (n, v) in [("rtt_ms", self.rtt_ms), ("rtt_min_ms", self.rtt_min_ms), ("offset_ms", self.offset_ms), ("queue_ms", self.queue_ms)] {
+            if !v.is_finite() {
+                return Err(Invalid::NonFinite(n));
+            }
+        }
+        for (n, v) in [("loss", self.loss), ("pace_scale", self.pace_scale)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Invalid::OutOfRange(n));
+            }
+        }
+        if self.up > 1 || self.side > 1 {
+            return Err(Invalid::OutOfRange("up/side"));
+        }
+        Ok(())
+    }
+}
+
 /// haptic-driver → anyone, once a second: the loop's health.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[repr(C)]
@@ -645,6 +691,7 @@ mod layout_tests {
         assert_eq!((size_of::<RobotCommand>(), align_of::<RobotCommand>()), (120, 8));
         assert_eq!((size_of::<RobotFeedback>(), align_of::<RobotFeedback>()), (240, 8));
         assert_eq!((size_of::<HapticStats>(), align_of::<HapticStats>()), (224, 8));
+        assert_eq!((size_of::<LinkStatus>(), align_of::<LinkStatus>()), (80, 8));
         assert_eq!((size_of::<SimTruth>(), align_of::<SimTruth>()), (264, 8));
         assert_eq!((size_of::<LaserScan>(), align_of::<LaserScan>()), (80 + 8 * LaserScan::MAX_BEAMS, 8));
         assert_eq!(LaserScan::MAX_BEAMS, 1081);

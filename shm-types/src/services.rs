@@ -35,6 +35,10 @@ impl ServiceNames {
     pub fn robot_feedback(&self) -> String {
         self.name("robot_feedback")
     }
+    /// [`crate::LinkStatus`], twice a second (teleop-link's bridge, when the stations are apart)
+    pub fn link_status(&self) -> String {
+        self.name("link/status")
+    }
     /// [`crate::HapticStats`], once a second
     pub fn haptic_stats(&self) -> String {
         self.name("haptic_stats")

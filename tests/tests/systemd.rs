@@ -13,71 +13,87 @@ fn tmp(tag: &str) -> PathBuf {
     d
 }
 
+fn assert_has(unit: &str, text: &str, needles: &[&str]) {
+    for needle in needles {
+        assert!(text.contains(needle), "{unit} lacks `{needle}`");
+    }
+}
+
 #[test]
 fn units_verify_and_carry_the_required_settings() {
     let dir = tmp("units");
-    let units = ["teleop.target", "teleop-haptic.service", "teleop-mapping.service", "teleop-robot.service", "teleop-guard.service", "teleop-view.service"];
+    let units = [
+        "teleop.target",
+        "teleop-haptic.service",
+        "teleop-mapping.service",
+        "teleop-robot.service",
+        "teleop-guard.service",
+        "teleop-view.service",
+        "teleop-link@.service",
+    ];
     for u in units {
         let text = std::fs::read_to_string(repo().join("systemd").join(u)).unwrap();
-        if u == "teleop-guard.service" {
+        if u.ends_with(".service") {
+            // every service: notify with a watchdog, unprivileged user, no restart on a bad config
+            assert_has(u, &text, &["Type=notify", "WatchdogSec=", "User=teleop", "Group=teleop", "RestartPreventExitStatus=78"]);
+        }
+        if u == "teleop-link@.service" {
+            // a bridge per station, the instance names the side; no real-time privilege
+            assert_has(
+                u,
+                &text,
+                &["Restart=on-failure", "RemoveIPC=no", "ExecStart=/usr/local/bin/teleop-link bridge --side %i --config /etc/teleop/teleop.toml"],
+            );
+            assert!(!text.contains("AmbientCapabilities") && !text.contains("LimitRTPRIO"), "{u} needs no privilege");
+            let target = std::fs::read_to_string(repo().join("systemd/teleop.target")).unwrap();
+            assert!(!target.contains("teleop-link"), "the bridge is per station: teleop.target does not want it");
+        } else if u == "teleop-guard.service" {
             // the robot's computer: restarted whatever the exit (but a bad config), never given
             // up on, no real-time limits, not part of the workstation's target
-            for needle in [
-                "Type=notify",
-                "WatchdogSec=",
-                "Restart=always",
-                "StartLimitIntervalSec=0",
-                "RestartPreventExitStatus=78",
-                "User=teleop",
-                "Group=teleop",
-                "ExecStart=/usr/local/bin/robot-proxy guard --config /etc/teleop/teleop.toml",
-                "EnvironmentFile=-/etc/teleop/ros.env",
-                "WantedBy=multi-user.target",
-            ] {
-                assert!(text.contains(needle), "{u} lacks `{needle}`");
-            }
+            assert_has(
+                u,
+                &text,
+                &[
+                    "Restart=always",
+                    "StartLimitIntervalSec=0",
+                    "ExecStart=/usr/local/bin/robot-proxy guard --config /etc/teleop/teleop.toml",
+                    "EnvironmentFile=-/etc/teleop/ros.env",
+                    "WantedBy=multi-user.target",
+                ],
+            );
             assert!(!text.contains("PartOf=teleop.target") && !text.contains("Restart=on-failure"), "{u}");
         } else if u == "teleop-view.service" {
             // the view: optional (the target does not want it), unprivileged, on loopback
-            for needle in [
-                "Type=notify",
-                "WatchdogSec=",
-                "Restart=on-failure",
-                "RemoveIPC=no",
-                "User=teleop",
-                "Group=teleop",
-                "PartOf=teleop.target",
-                "RestartPreventExitStatus=78",
-                "teleopd view --config /etc/teleop/teleop.toml",
-                "--listen 127.0.0.1:",
-            ] {
-                assert!(text.contains(needle), "{u} lacks `{needle}`");
-            }
+            assert_has(
+                u,
+                &text,
+                &["Restart=on-failure", "RemoveIPC=no", "PartOf=teleop.target", "teleopd view --config /etc/teleop/teleop.toml", "--listen 127.0.0.1:"],
+            );
             assert!(!text.contains("AmbientCapabilities") && !text.contains("LimitRTPRIO"), "{u} needs no privilege");
             let target = std::fs::read_to_string(repo().join("systemd/teleop.target")).unwrap();
             assert!(!target.contains("teleop-view"), "the view is optional: teleop.target does not want it");
         } else if u.ends_with(".service") {
-            for needle in [
-                "Type=notify",
-                "WatchdogSec=",
-                "Restart=on-failure",
-                "RemoveIPC=no",
-                "LimitRTPRIO=",
-                "LimitMEMLOCK=infinity",
-                "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK",
-                "User=teleop",
-                "Group=teleop",
-                "--config /etc/teleop/teleop.toml",
-                "PartOf=teleop.target",
-                "RestartPreventExitStatus=78",
-            ] {
-                assert!(text.contains(needle), "{u} lacks `{needle}`");
-            }
+            assert_has(
+                u,
+                &text,
+                &[
+                    "Restart=on-failure",
+                    "RemoveIPC=no",
+                    "LimitRTPRIO=",
+                    "LimitMEMLOCK=infinity",
+                    "AmbientCapabilities=CAP_SYS_NICE CAP_IPC_LOCK",
+                    "--config /etc/teleop/teleop.toml",
+                    "PartOf=teleop.target",
+                ],
+            );
         }
         // Point ExecStart at the binaries just built so verify can check them.
         let text = text.replace("/usr/local/bin/", &format!("{}/", bin_dir().display()));
         std::fs::write(dir.join(u), text).unwrap();
     }
+    // a template verifies as an instance of it
+    std::fs::copy(dir.join("teleop-link@.service"), dir.join("teleop-link@operator.service")).unwrap();
+    let units: Vec<&str> = units.iter().map(|u| if *u == "teleop-link@.service" { "teleop-link@operator.service" } else { u }).collect();
     let out = std::process::Command::new("systemd-analyze")
         .arg("verify")
         .arg("--man=no")
@@ -113,7 +129,7 @@ fn install_script_stages_binaries_units_and_config() {
     for b in ["haptic-driver", "teleopd", "robot-proxy"] {
         assert!(dest.join("usr/local/bin").join(b).exists(), "{b} installed");
     }
-    for u in ["teleop.target", "teleop-haptic.service", "teleop-mapping.service", "teleop-robot.service", "teleop-view.service"] {
+    for u in ["teleop.target", "teleop-haptic.service", "teleop-mapping.service", "teleop-robot.service", "teleop-view.service", "teleop-link@.service"] {
         assert!(dest.join("etc/systemd/system").join(u).exists(), "{u} installed");
     }
     let cfg = std::fs::read_to_string(dest.join("etc/teleop/teleop.toml")).unwrap();
@@ -229,6 +245,28 @@ fn the_view_speaks_the_notify_protocol() {
 #[test]
 fn robot_proxy_speaks_the_notify_protocol() {
     notify_protocol("robot-proxy", "run", &[]);
+}
+
+#[test]
+fn the_link_bridge_speaks_the_notify_protocol_while_it_dials() {
+    let dir = tmp("notify-link-certs");
+    let st = std::process::Command::new(bin("teleop-link")).args(["certs", "--out"]).arg(&dir).output().unwrap();
+    assert!(st.status.success(), "{st:?}");
+    // nobody listens on this port: the operator's bridge dials all along
+    let port = std::net::UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let d = dir.display();
+    let cfg = dir.join("teleop.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[link]\nrobot_endpoint = \"127.0.0.1:{port}\"\nca = \"{d}/ca.pem\"\n[link.operator]\ncertificate = \"{d}/operator.pem\"\nprivate_key = \"{d}/operator.key\"\ncommon_name = \"operator\"\n"
+        ),
+    )
+    .unwrap();
+    let prefix = unique_prefix("sdlink");
+    let cfg = cfg.to_str().unwrap().to_owned();
+    notify_protocol_of("teleop-link", "link-bridge", &["bridge", "--side", "operator", "--config", &cfg, "--prefix", &prefix]);
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -272,6 +272,38 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
 }
 
 #[test]
+fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_it() {
+    let dir = tmp("browser-link");
+    let mut cmd = Command::new(bin("teleopd"));
+    cmd.args(["demo", "--seconds", "150", "--view", "127.0.0.1:0", "--prefix", &unique_prefix("viewlink")]);
+    cmd.args(["--link", "zenoh", "--rtt-ms", "400", "--jitter-ms", "20", "--loss", "0.01", "--link-loopback"]);
+    let mut demo = Lines::spawn(cmd, false);
+    let mut seen = Vec::new();
+    let url = demo.url(Duration::from_secs(90), &mut seen).unwrap_or_else(|| panic!("no view URL printed: {seen:?}"));
+    let out = Command::new("/usr/bin/python3")
+        .arg(repo().join("tests/view/browser.py"))
+        .arg(&url)
+        .arg(&dir)
+        .arg("link")
+        .output()
+        .expect("python3 (Debian's, with python3-selenium)");
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(out.status.success(), "browser.py failed:\n{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let b: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(b["console"].as_array().unwrap().is_empty(), "console errors: {}", b["console"]);
+    let rtt = b["link_rtt_ms"].as_f64().unwrap();
+    assert!((330.0..3000.0).contains(&rtt), "#link shows the relay's 400 ms round trip: {} ({rtt} ms)", b["link"]);
+    assert!(b["link"].as_str().unwrap().contains("loss"), "and the loss: {}", b["link"]);
+    eprintln!("browser: {} ; shots {}", b["link"], b["shots"]);
+    // 400 ms of commands in flight at the base's speed: the outline is a dozen cm ahead
+    assert!(b["predicted_px"].as_u64().unwrap() > 20, "the predicted robot is drawn apart from the one last seen: {}", b["shots"]);
+    demo.signal(libc::SIGINT);
+    let st = demo.wait(Duration::from_secs(30)).expect("the demo stops on SIGINT");
+    assert!(st.success(), "demo exited {st:?}: {:?}", demo.rest());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn a_recording_opens_in_pypi_mcap_and_replays_with_pause_speed_and_seek() {
     let dir = tmp("replay");
     let (record, summary) = (dir.join("run.mcap"), dir.join("summary.json"));

@@ -1,13 +1,17 @@
 #!/usr/bin/python3
 """Drives the live view in a real browser (Debian's chromium + chromedriver, python3-selenium).
 
-usage: browser.py URL OUT_DIR
+usage: browser.py URL OUT_DIR [link]
 
 Opens the page headless, waits for #phase to show a task phase, samples #xi-v with the stamp of
 the robot command it shows, takes screenshots until the robot's pixels (the base's fill colour,
 inside the #world canvas) have moved, opens a second window on the same page and checks both
 update, and prints what it saw as one JSON object on stdout. It judges nothing by the wall
 clock: the caller compares with the recording.
+
+With `link` (the stations apart): waits for #link to show the link's round trip, then takes
+screenshots until the outline of the predicted robot (PREDICTED_STROKE in app.js) shows beside
+the one last seen, and prints what it saw.
 """
 import json
 import os
@@ -25,6 +29,7 @@ from selenium.webdriver.support.ui import WebDriverWait
 
 PHASES = ["to the work table", "grasp", "to the place", "release", "done"]
 ROBOT = (0x15, 0x65, 0xC0)  # the base's fill, ROBOT_FILL in app.js
+PREDICTED = (0x8E, 0x24, 0xAA)  # the predicted base's outline, PREDICTED_STROKE in app.js
 
 
 def png_pixels(data):
@@ -74,7 +79,7 @@ def analyse(png, rect):
     x1, y1 = min(w, int(rect["x"] + rect["width"])), min(h, int(rect["y"] + rect["height"]))
     n = inked = 0
     colours = set()
-    sx = sy = k = 0
+    sx = sy = k = ahead = 0
     for y in range(y0, y1, 2):
         row = rows[y]
         for x in range(x0, x1, 2):
@@ -86,7 +91,10 @@ def analyse(png, rect):
                 colours.add((r, g, b))
             if abs(r - ROBOT[0]) <= 6 and abs(g - ROBOT[1]) <= 6 and abs(b - ROBOT[2]) <= 6:
                 sx, sy, k = sx + x, sy + y, k + 1
+            if abs(r - PREDICTED[0]) <= 6 and abs(g - PREDICTED[1]) <= 6 and abs(b - PREDICTED[2]) <= 6:
+                ahead += 1
     return {
+        "predicted_px": ahead,
         "inked": inked / max(1, n),
         "colours": len(colours),
         "robot_px": k,
@@ -94,7 +102,31 @@ def analyse(png, rect):
     }
 
 
-def main(url, out):
+def link_view(driver, out, result):
+    """The link's part of the page: #link and the predicted robot's outline."""
+    wait = WebDriverWait(driver, 60)
+    wait.until(lambda d: d.find_element(By.ID, "link").text.startswith("RTT"))
+    el = driver.find_element(By.ID, "link")
+    result["link"] = el.text
+    result["link_rtt_ms"] = float(el.get_attribute("data-rtt-ms") or "nan")
+    result["link_loss"] = float(el.get_attribute("data-loss") or "nan")
+    rect = driver.execute_script("const r = document.getElementById('world').getBoundingClientRect();"
+                                 "return {x: r.x, y: r.y, width: r.width, height: r.height};")
+    shots = []
+    for _ in range(60):
+        png = driver.get_screenshot_as_png()
+        a = analyse(png, rect)
+        shots.append({"predicted_px": a["predicted_px"], "robot_px": a["robot_px"], "status": driver.find_element(By.ID, "status").text})
+        if a["predicted_px"] > 20:
+            with open(os.path.join(out, "view-link.png"), "wb") as f:
+                f.write(png)
+            break
+        time.sleep(1.0)
+    result["shots"] = shots
+    result["predicted_px"] = max(s["predicted_px"] for s in shots)
+
+
+def main(url, out, mode=None):
     if not url.startswith(("http://127.0.0.1:", "http://localhost:")):
         sys.exit("only pages on this machine")
     profile = tempfile.mkdtemp(prefix="chromium-profile-")
@@ -116,6 +148,10 @@ def main(url, out):
         wait = WebDriverWait(driver, 60)
         wait.until(lambda d: d.find_element(By.ID, "phase").text.split(" (")[0] in PHASES)
         result["phase"] = driver.find_element(By.ID, "phase").text
+        if mode == "link":
+            link_view(driver, out, result)
+            result["console"] = [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+            return result
         # the passivity meter fills once the haptic driver's stats arrive (10 Hz)
         wait.until(lambda d: d.find_element(By.ID, "pc-energy").text.endswith(")"))
         for key in ("clock", "status", "hand", "xi-h", "force", "mode", "guard", "pc-damping", "pc-energy"):
@@ -174,8 +210,8 @@ def main(url, out):
     finally:
         driver.quit()
         shutil.rmtree(profile, ignore_errors=True)
-    print(json.dumps(result))
+    return result
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    print(json.dumps(main(sys.argv[1], sys.argv[2], sys.argv[3] if len(sys.argv) > 3 else None)))

@@ -5,6 +5,12 @@
 //! [`SimClock`], as the process runs it on the wall clock. Nothing here is real time and
 //! nothing crosses shared memory: it runs a 2-minute task in about a second, for the tests and
 //! `teleopd task-report`. `teleopd demo` runs the same task with the real processes.
+//!
+//! Between teleopd and robot-proxy sits a [`Link`]: each command, each feedback sample and each
+//! ground truth the operator sees waits its one-way delay ([`teleop_link::model`], the relay's
+//! model) or is lost, and arrives stamped with its arrival, as the bridges restamp. The ideal link
+//! delivers in the same tick, as one host does. The task's own monitor watches the robot, not
+//! the delayed picture.
 
 use crate::stack::StackConfig;
 use crate::task::{TaskMonitor, TaskSummary};
@@ -20,8 +26,43 @@ use robot_proxy::sim::world::World;
 use robot_proxy::sim::Simulator;
 use shm_types::{DeviceStatus, SimTruth};
 use std::cell::Cell;
+use std::collections::VecDeque;
 use std::rc::Rc;
 use teleop_core::mapper::Mapper;
+use teleop_link::model::{LinkModel, LinkParams};
+
+/// The link between the stations: the same delay, jitter and loss each way.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    pub params: LinkParams,
+    /// the losses' and the jitter's seed
+    pub seed: u64,
+}
+
+impl Link {
+    pub const IDEAL: Link = Link { params: LinkParams::IDEAL, seed: 1 };
+}
+
+/// One channel one way: samples in flight with when they arrive.
+struct Lane<T> {
+    model: LinkModel,
+    flight: VecDeque<(u64, T)>,
+}
+
+impl<T: Copy> Lane<T> {
+    fn new(link: &Link, channel: u64) -> Self {
+        Self { model: LinkModel::new(link.params, link.seed.wrapping_mul(31).wrapping_add(channel)), flight: VecDeque::new() }
+    }
+    fn send(&mut self, now: u64, v: T) {
+        if let Some(due) = self.model.schedule(now) {
+            self.flight.push_back((due, v));
+        }
+    }
+    /// The next sample that has arrived by `now`, in order.
+    fn arrived(&mut self, now: u64) -> Option<T> {
+        self.flight.front().is_some_and(|(due, _)| *due <= now).then(|| self.flight.pop_front().expect("front").1)
+    }
+}
 
 pub struct LockstepRun {
     pub summary: TaskSummary,
@@ -107,6 +148,11 @@ pub fn run_task(stack: &StackConfig, world: World, max_seconds: f64) -> Result<L
 
 /// [`run_task`], showing every tick to `on_tick`.
 pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, on_tick: impl FnMut(&Tick)) -> Result<LockstepRun, String> {
+    run_task_over(stack, world, max_seconds, Link::IDEAL, on_tick)
+}
+
+/// [`run_task_with`] with the two stations apart, joined by `link`.
+pub fn run_task_over(stack: &StackConfig, world: World, max_seconds: f64, link: Link, on_tick: impl FnMut(&Tick)) -> Result<LockstepRun, String> {
     stack.validate().map_err(|e| e.to_string())?;
     if let Err(why) = crate::feasibility::check(stack, &world) {
         let summary = TaskMonitor::new(0.0).summary();
@@ -122,7 +168,7 @@ pub fn run_task_with(stack: &StackConfig, world: World, max_seconds: f64, on_tic
     let pipe = Pipeline::new(h, h.nominal_max_force_n);
     let source = Watching { op, truth: truth.clone(), planner: Planner::new(&room), phase: phase.clone(), indicator: pipe.indicator.clone() };
     let watched = |t_s: f64, tr: &SimTruth| truth.set(Some((t_s, *tr)));
-    let run = drive(stack, sim, source, pipe, max_seconds, true, &phase, watched, on_tick)?;
+    let run = drive(stack, sim, source, pipe, max_seconds, true, &link, &phase, watched, on_tick)?;
     let op = &run.device.source.op;
     let summary = TaskSummary { feel: run.pipe.feel_report(), hand: run.pipe.engage.counters, ..run.monitor.summary() };
     Ok(LockstepRun { summary, seconds: run.seconds, presses: op.presses, slips: op.slips, gave_up: op.gave_up() })
@@ -137,7 +183,7 @@ pub fn run_script_with(stack: &StackConfig, world: World, script: Script, second
     let sim = Simulator::new(world, r.youbot.clone(), r.base.clone(), r.sim.clone()).map_err(|e| e.to_string())?;
     let pipe = Pipeline::new(&stack.haptic, stack.haptic.nominal_max_force_n);
     let phase = Cell::new((Phase::Waiting, Mind::default()));
-    let run = drive(stack, sim, script, pipe, seconds, false, &phase, |_, _| {}, on_tick)?;
+    let run = drive(stack, sim, script, pipe, seconds, false, &Link::IDEAL, &phase, |_, _| {}, on_tick)?;
     Ok(run.pipe.engage.counters)
 }
 
@@ -151,7 +197,8 @@ struct Driven<S: StylusSource> {
 
 /// The loop every lockstep run shares: `source` on the mock device, the pipeline, the mapper,
 /// the proxy and the simulator, until `max_seconds` pass (or the task completes, with
-/// `until_done`). `on_truth` sees the ground truth at the proxy's rate.
+/// `until_done`), teleopd and the robot's station joined by `link`. `on_truth` sees the ground
+/// truth at the proxy's rate, as it arrives on the operator's station.
 #[allow(clippy::too_many_arguments)]
 fn drive<S: StylusSource>(
     stack: &StackConfig,
@@ -160,6 +207,7 @@ fn drive<S: StylusSource>(
     mut pipe: Pipeline,
     max_seconds: f64,
     until_done: bool,
+    link: &Link,
     phase: &Cell<(Phase, Mind)>,
     mut on_truth: impl FnMut(f64, &SimTruth),
     mut on_tick: impl FnMut(&Tick),
@@ -185,6 +233,7 @@ fn drive<S: StylusSource>(
     let mut last_surface = [0.0; 4];
     let mut n = 0;
     let mut failure = None;
+    let (mut commands, mut feedback, mut seen) = (Lane::new(link, 1), Lane::new(link, 2), Lane::new(link, 3));
     let stop = ServoAction { force: [0.0; 3], stop: true };
     device
         .control(&mut |t| {
@@ -220,7 +269,10 @@ fn drive<S: StylusSource>(
                 mind: phase.get().1,
             });
             if n % robot_every == 0 {
-                proxy.on_command(now, &command);
+                commands.send(now, command);
+                while let Some(c) = commands.arrived(now) {
+                    proxy.on_command(now, &shm_types::RobotCommand { stamp_ns: now, ..c });
+                }
                 let st = driver.read(now);
                 if driver.scan(&mut scan) {
                     proxy.on_scan(now, &scan);
@@ -231,14 +283,19 @@ fn drive<S: StylusSource>(
                     return stop;
                 }
                 fb_seq += 1;
-                let fb = proxy.feedback(fb_seq, now, &st);
-                last_d = fb.d;
-                last_surface = fb.contact_surface;
-                core.on_feedback(&fb, now);
+                feedback.send(now, proxy.feedback(fb_seq, now, &st));
+                while let Some(fb) = feedback.arrived(now) {
+                    last_d = fb.d;
+                    last_surface = fb.contact_surface;
+                    core.on_feedback(&shm_types::RobotFeedback { stamp_ns: now, ..fb }, now);
+                }
                 let tr = driver.sim.truth(fb_seq, now, Some(&command));
                 last_truth = tr;
-                on_truth(t_s, &tr);
                 monitor.on_truth(t_s, &tr);
+                seen.send(now, tr);
+                while let Some(tr) = seen.arrived(now) {
+                    on_truth(t_s, &SimTruth { stamp_ns: now, ..tr });
+                }
             }
             n += 1;
             ServoAction { force, stop: false }
@@ -248,4 +305,33 @@ fn drive<S: StylusSource>(
         return Err(e);
     }
     Ok(Driven { device, pipe, monitor, seconds: (n * tick_ns) as f64 * 1e-9 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lane_delays_in_order_loses_its_share_and_the_ideal_one_delivers_at_once() {
+        let link = Link { params: LinkParams::from_rtt_ms(300.0, 15.0, 0.1).unwrap(), seed: 5 };
+        let mut lane = Lane::new(&link, 1);
+        let ms = 1_000_000u64;
+        let (mut got, mut last) = (Vec::new(), 0u64);
+        for i in 0..2000u64 {
+            let now = i * 5 * ms;
+            lane.send(now, i);
+            while let Some(v) = lane.arrived(now) {
+                assert!(v >= last, "in order");
+                last = v;
+                let age = now - v * 5 * ms;
+                assert!((135 * ms..=170 * ms).contains(&age), "150 ms ± 15 ms one way (and a 5 ms tick): {} ms", age / ms);
+                got.push(v);
+            }
+        }
+        let lost = 2000 - got.len() - lane.flight.len();
+        assert!((120..280).contains(&lost), "a tenth lost: {lost}");
+        let mut ideal = Lane::new(&Link::IDEAL, 1);
+        ideal.send(7, 'x');
+        assert_eq!(ideal.arrived(7), Some('x'));
+    }
 }

@@ -17,7 +17,7 @@ use serde_json::{json, Value};
 use shm_types::ipc::Sample;
 use shm_types::recorded::{self, Recorded};
 use shm_types::{driver_status, ForceCommand, HapticStats, LaserScan, MapperStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
@@ -90,9 +90,42 @@ pub struct Latest {
     pub fb: Option<RobotFeedback>,
     pub truth: Option<SimTruth>,
     pub stats: Option<HapticStats>,
+    /// the link to the robot's station (the stations apart)
+    pub link: Option<shm_types::LinkStatus>,
     pub clock: TaskClock,
     /// without a simulator: the stamp of the first command of a working mapper
     pub first_running_cmd_ns: Option<u64>,
+    /// the commands sent lately (seq, stamp, η), for where the robot will be once they arrive
+    pub sent: VecDeque<(u64, u64, [f64; 2])>,
+}
+
+/// commands kept for the prediction: at 200 Hz, 5 s (a round trip of seconds fits)
+const SENT: usize = 1000;
+/// the last command counts as held this long (teleopd's period at 200 Hz), ns
+const LAST_HELD_NS: u64 = 5_000_000;
+
+/// Where a unicycle at `pose` (x, y, yaw) ends up after the commands `after` the one numbered
+/// `applied`, each held until the next one's stamp: the base's motion the robot has been sent but
+/// not yet shown. Commands that do not drive (the mapper held) move nothing.
+pub fn predicted(pose: [f64; 3], applied: u64, sent: &VecDeque<(u64, u64, [f64; 2])>) -> [f64; 3] {
+    let mut p = pose;
+    let pending: Vec<_> = sent.iter().filter(|(seq, _, _)| *seq > applied).collect();
+    for (i, (_, stamp, eta)) in pending.iter().enumerate() {
+        let until = pending.get(i + 1).map_or(stamp + LAST_HELD_NS, |n| n.1);
+        let dt = until.saturating_sub(*stamp) as f64 * 1e-9;
+        let (v, w) = (eta[0], eta[1]);
+        // exact on an arc, the straight line when ω ≈ 0
+        if w.abs() < 1e-9 {
+            p[0] += v * dt * p[2].cos();
+            p[1] += v * dt * p[2].sin();
+        } else {
+            let th = p[2] + w * dt;
+            p[0] += v / w * (th.sin() - p[2].sin());
+            p[1] -= v / w * (th.cos() - p[2].cos());
+            p[2] = th;
+        }
+    }
+    p
 }
 
 fn running(status: u32) -> bool {
@@ -104,6 +137,10 @@ impl Latest {
         if self.first_running_cmd_ns.is_none() && running(c.status) {
             self.first_running_cmd_ns = Some(c.stamp_ns);
         }
+        if self.sent.len() == SENT {
+            self.sent.pop_front();
+        }
+        self.sent.push_back((c.seq, c.stamp_ns, if running(c.status) { c.eta } else { [0.0; 2] }));
         self.cmd = Some(c);
     }
 
@@ -128,6 +165,7 @@ impl Latest {
             "fb": v(self.fb.as_ref().map(sample_value)),
             "truth": v(truth),
             "stats": v(self.stats.as_ref().map(sample_value)),
+            "link": v(self.link.as_ref().and_then(|l| serde_json::to_value(l).ok())),
             "robot": self.robot(geo, world),
             "task": self.task(),
         });
@@ -173,9 +211,12 @@ impl Latest {
         };
         let (s, c) = pose[2].sin_cos();
         let axis = [pose[0] + c * mount[0] - s * mount[1], pose[1] + s * mount[0] + c * mount[1]];
+        // where it will be once what was sent arrives (on one host: where it is)
+        let ahead = self.fb.map_or(pose, |fb| predicted(pose, fb.command_seq, &self.sent));
         let mut out = json!({
             "frame": if simulated { "world" } else { "odom" },
             "pose": pose,
+            "predicted": ahead,
             "footprint": footprint,
             "arm_mount": mount,
             "axis": axis,
@@ -438,6 +479,9 @@ impl Recording {
             stats: last(&self.stats, t),
             clock: self.clock.at(truth.map_or(0.0, |s| s.t_sim)),
             first_running_cmd_ns: self.first_running_cmd_ns.filter(|t0| *t0 <= t),
+            // a recording is of one host's stack: nothing in flight to predict, no link
+            sent: VecDeque::new(),
+            link: None,
         }
     }
 
@@ -517,6 +561,29 @@ mod tests {
         assert_eq!(f["robot"]["objects"][0]["y"], 2.0);
         assert_eq!(f["task"]["phase"], "done");
         assert_eq!(f["task"]["clock_s"], 8.0);
+    }
+
+    #[test]
+    fn the_predicted_pose_runs_the_commands_not_yet_applied() {
+        let mut sent = VecDeque::new();
+        // 0.5 m/s straight for 1 s (commands 1..=200 every 5 ms), then a quarter turn in place
+        for i in 0..200u64 {
+            sent.push_back((i + 1, 1_000_000_000 + i * 5_000_000, [0.5, 0.0]));
+        }
+        let p = predicted([1.0, 2.0, 0.0], 0, &sent);
+        assert!((p[0] - 1.5).abs() < 1e-9 && (p[1] - 2.0).abs() < 1e-12, "{p:?}");
+        let p = predicted([1.0, 2.0, 0.0], 100, &sent);
+        assert!((p[0] - 1.25).abs() < 1e-9, "only the 100 not yet applied: {p:?}");
+        assert_eq!(predicted([1.0, 2.0, 0.0], 200, &sent), [1.0, 2.0, 0.0], "all applied: where it was seen");
+        // an arc: ω = π/2 rad/s for 1 s at 0.5 m/s ends a quarter circle of radius 1/π on
+        let arc: VecDeque<_> = (0..200u64).map(|i| (i + 1, i * 5_000_000, [0.5, std::f64::consts::FRAC_PI_2])).collect();
+        let p = predicted([0.0, 0.0, 0.0], 0, &arc);
+        let r = 0.5 / std::f64::consts::FRAC_PI_2;
+        assert!((p[0] - r).abs() < 1e-9 && (p[1] - r).abs() < 1e-9 && (p[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-9, "{p:?}");
+        // a held mapper's commands move nothing
+        let mut l = Latest::default();
+        l.on_cmd(RobotCommand { seq: 1, stamp_ns: 0, status: MapperStatus::StylusStale as u32, eta: [0.5, 0.0], ..Default::default() });
+        assert_eq!(predicted([0.0; 3], 0, &l.sent), [0.0; 3]);
     }
 
     #[test]

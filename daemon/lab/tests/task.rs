@@ -125,3 +125,22 @@ fn the_lockstep_run_is_deterministic() {
     assert_eq!(a.summary.t_task_s, b.summary.t_task_s);
     assert_eq!(a.summary.mode_switches, b.summary.mode_switches);
 }
+
+/// The stations apart (the lockstep link model, 100 ms round trip, ±5 ms, 1 % lost each way):
+/// S2 on the default world is still done, without a collision, and takes longer than on one host
+/// for the same operator; the contact stays passive.
+#[test]
+fn s2_is_done_over_a_100_ms_link_and_takes_longer_than_on_one_host() {
+    let mut s = StackConfig::default();
+    s.mapping.case = Case::S2.config();
+    let world = || World::from_toml_str(&world_file("default")).unwrap();
+    let link = teleop_lab::lockstep::Link { params: teleop_link::model::LinkParams::from_rtt_ms(100.0, 5.0, 0.01).unwrap(), seed: 3 };
+    let mut late = 0u64;
+    let apart =
+        teleop_lab::lockstep::run_task_over(&s, world(), BOUND_S, link, |t| late += (t.status == shm_types::MapperStatus::RobotStale as u32) as u64).unwrap();
+    let here = run_task(&s, world(), BOUND_S).unwrap();
+    check(Case::S2, "default over 100 ms", &apart);
+    assert!(apart.summary.t_task_s > here.summary.t_task_s, "apart {} s, one host {} s", apart.summary.t_task_s, here.summary.t_task_s);
+    assert!(late < 1000, "1 % loss does not make the feedback stale for long ({late} ticks)");
+    assert!(apart.summary.feel.worst_energy_mj > -20.0, "the port stays passive: {:?}", apart.summary.feel);
+}

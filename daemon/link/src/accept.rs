@@ -57,6 +57,13 @@ pub struct InletCounts {
     pub lost: u64,
 }
 
+impl InletCounts {
+    /// frames that arrived and were not let through
+    pub fn refused(&self) -> u64 {
+        self.malformed + self.layout + self.invalid + self.stale_order + self.too_old + self.unsynced
+    }
+}
+
 /// The acceptance rule of one inbound channel.
 #[derive(Debug, Clone)]
 pub struct Inlet {

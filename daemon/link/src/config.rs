@@ -16,11 +16,22 @@ pub struct LinkConfig {
     pub robot_endpoint: String,
     /// the newest command goes out at this rate, Hz
     pub command_hz: f64,
-    /// the newest feedback goes out at this rate, Hz (scans and the world as they come)
+    /// the newest feedback goes out at this rate, Hz (the world as it comes)
     pub feedback_hz: f64,
+    /// the newest laser scan, at most this often, Hz (for the view and the recordings: the
+    /// robot's own guard reads every scan on its station)
+    pub laser_hz: f64,
     /// the simulator's ground truth (what a camera would show the operator), Hz: a link with
     /// loss gets no more bandwidth than its congestion control allows, and the truth is most of it
     pub truth_hz: f64,
+    /// pace the outbound channels to what the link carries (`teleop_link::pace`); off, each goes
+    /// at its configured rate whatever the link does (to measure the difference)
+    pub pace: bool,
+    /// however the pacing slows a link, commands and feedback go at least this often, Hz (the
+    /// robot's deadman and teleopd's staleness rule count from their arrivals)
+    pub min_hz: f64,
+    /// and the simulator's ground truth (what the operator sees) at least this often, Hz
+    pub min_truth_hz: f64,
     /// a sample older than this on arrival is refused, ms
     pub max_age_ms: f64,
     /// clock probes per second during the run
@@ -66,6 +77,10 @@ impl Default for LinkConfig {
             command_hz: 200.0,
             feedback_hz: 200.0,
             truth_hz: 50.0,
+            laser_hz: 10.0,
+            pace: true,
+            min_hz: 20.0,
+            min_truth_hz: 10.0,
             max_age_ms: 1000.0,
             probe_hz: 10.0,
             down_after_ms: 1000.0,
@@ -105,6 +120,9 @@ impl LinkConfig {
         within("link.command_hz", self.command_hz, 1.0, 1000.0, "Hz")?;
         within("link.feedback_hz", self.feedback_hz, 1.0, 1000.0, "Hz")?;
         within("link.truth_hz", self.truth_hz, 1.0, 1000.0, "Hz")?;
+        within("link.laser_hz", self.laser_hz, 0.1, 1000.0, "Hz")?;
+        within("link.min_hz", self.min_hz, 1.0, self.command_hz.min(self.feedback_hz), "Hz (and at most command_hz and feedback_hz)")?;
+        within("link.min_truth_hz", self.min_truth_hz, 0.1, self.truth_hz, "Hz (and at most truth_hz)")?;
         within("link.max_age_ms", self.max_age_ms, 1.0, 10_000.0, "ms")?;
         within("link.probe_hz", self.probe_hz, 0.5, 100.0, "Hz")?;
         positive("link.down_after_ms", self.down_after_ms)?;

@@ -11,6 +11,11 @@
 //! 32  ..   the sample, `#[repr(C)]` as in shared memory, trailing zero bytes left off
 //! ```
 //!
+//! The laser's scan is the exception: its ranges go as millimetres in a u16 each, a quarter
+//! of their f64 bytes ([`Plain::put`]). It is the largest sample by far (682 beams: 5.5 kB as
+//! f64, five QUIC datagrams), and a lossy long link carries only a few kB per round trip. The
+//! scanner's own accuracy (±10 mm for the URG-04LX) is twenty times the 0.5 mm lost.
+//!
 //! Both stations must share byte order and alignment rules (little-endian x86-64 or aarch64):
 //! the layout hash catches a changed struct, not a foreign ABI. A frame whose checks fail is
 //! rejected and counted by the receiver; nothing of it reaches iceoryx2.
@@ -48,6 +53,29 @@ pub unsafe trait Plain: Copy + 'static {
         // SAFETY: every bit pattern is valid for a Plain type.
         unsafe { std::mem::zeroed() }
     }
+    /// Appends the payload: the sample's bytes without their zero tail.
+    fn put(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(trimmed(bytes_of(self)));
+    }
+    /// The sample of a payload [`Plain::put`] wrote; the bytes left off are zero.
+    fn take(payload: &[u8]) -> Result<Self, Malformed> {
+        if payload.len() > size_of::<Self>() {
+            return Err(Malformed::Length);
+        }
+        let mut v = Self::zeroed();
+        // SAFETY: the payload fits and any bytes make a valid Plain value.
+        unsafe { std::ptr::copy_nonoverlapping(payload.as_ptr(), (&mut v as *mut Self).cast::<u8>(), payload.len()) };
+        Ok(v)
+    }
+}
+
+fn bytes_of<T: Plain>(v: &T) -> &[u8] {
+    // SAFETY: a Plain value is plain bytes; reading them is always defined.
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+fn trimmed(b: &[u8]) -> &[u8] {
+    &b[..b.iter().rposition(|b| *b != 0).map_or(0, |i| i + 1)]
 }
 
 macro_rules! plain {
@@ -77,11 +105,44 @@ plain!(
     Pong => "teleop_link_Pong_v1",
     shm_types::RobotCommand => "teleop_RobotCommand_v2",
     shm_types::RobotFeedback => "teleop_RobotFeedback_v3",
-    shm_types::LaserScan => "teleop_LaserScan_v1",
     shm_types::SimTruth => "teleop_SimTruth_v1",
     shm_types::SimWorld => "teleop_SimWorld_v1",
     shm_types::SimRoom => "teleop_SimRoom_v1",
 );
+
+/// where a scan's ranges begin; what comes before goes as it is
+const SCAN_HEAD: usize = std::mem::offset_of!(shm_types::LaserScan, ranges);
+/// the longest range in mm a u16 holds; a longer return saturates here (65 m, past any indoor
+/// scanner's reach)
+const MAX_MM: f64 = u16::MAX as f64;
+
+// SAFETY: repr(C) of u64, u32 and f64 (arrays), checked by shm-types' layout test.
+unsafe impl Plain for shm_types::LaserScan {
+    const TYPE_NAME: &'static str = "teleop_LaserScan_v1";
+    // another wire form than the shared memory's: its own layout number
+    const LAYOUT: u32 = layout_hash("teleop_LaserScan_v1/mm16");
+
+    fn put(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&bytes_of(self)[..SCAN_HEAD]);
+        for r in self.ranges() {
+            out.extend_from_slice(&((r * 1e3).round().clamp(0.0, MAX_MM) as u16).to_le_bytes());
+        }
+    }
+
+    fn take(payload: &[u8]) -> Result<Self, Malformed> {
+        let (head, mm) = payload.split_at_checked(SCAN_HEAD).ok_or(Malformed::Length)?;
+        let mut s = Self::zeroed();
+        // SAFETY: `head` is exactly the bytes before `ranges`, and any bytes are valid there.
+        unsafe { std::ptr::copy_nonoverlapping(head.as_ptr(), (&mut s as *mut Self).cast::<u8>(), SCAN_HEAD) };
+        if mm.len() % 2 != 0 || mm.len() / 2 != s.beams as usize || s.beams as usize > Self::MAX_BEAMS {
+            return Err(Malformed::Length);
+        }
+        for (r, b) in s.ranges.iter_mut().zip(mm.chunks_exact(2)) {
+            *r = u16::from_le_bytes([b[0], b[1]]) as f64 / 1e3;
+        }
+        Ok(s)
+    }
+}
 
 /// Why a frame was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -120,18 +181,17 @@ pub struct Header {
 
 /// Writes `sample` as a frame into `out` (cleared first; its capacity is reused).
 pub fn encode<T: Plain>(out: &mut Vec<u8>, channel: Channel, sent_ns: u64, frame: u64, sample: &T) {
-    // SAFETY: a Plain value is plain bytes; reading them is always defined.
-    let bytes = unsafe { std::slice::from_raw_parts((sample as *const T).cast::<u8>(), size_of::<T>()) };
-    let len = bytes.iter().rposition(|b| *b != 0).map_or(0, |i| i + 1);
     out.clear();
     out.extend_from_slice(&MAGIC.to_le_bytes());
     out.extend_from_slice(&WIRE_VERSION.to_le_bytes());
     out.extend_from_slice(&(channel as u16).to_le_bytes());
     out.extend_from_slice(&T::LAYOUT.to_le_bytes());
-    out.extend_from_slice(&(len as u32).to_le_bytes());
+    out.extend_from_slice(&0u32.to_le_bytes());
     out.extend_from_slice(&sent_ns.to_le_bytes());
     out.extend_from_slice(&frame.to_le_bytes());
-    out.extend_from_slice(&bytes[..len]);
+    sample.put(out);
+    let len = (out.len() - HEADER) as u32;
+    out[12..16].copy_from_slice(&len.to_le_bytes());
 }
 
 fn u16_at(b: &[u8], i: usize) -> u16 {
@@ -165,18 +225,12 @@ pub fn header(frame: &[u8]) -> Result<Header, Malformed> {
     Ok(Header { channel, layout: u32_at(frame, 8), len, sent_ns: u64_at(frame, 16), frame: u64_at(frame, 24) })
 }
 
-/// The sample of a frame whose header names `T`'s layout; the bytes left off are zero.
+/// The sample of a frame whose header names `T`'s layout.
 pub fn decode<T: Plain>(frame: &[u8], h: &Header) -> Result<T, Malformed> {
     if h.layout != T::LAYOUT {
         return Err(Malformed::Layout);
     }
-    if h.len > size_of::<T>() {
-        return Err(Malformed::Length);
-    }
-    let mut v = T::zeroed();
-    // SAFETY: h.len ≤ size_of::<T>() and any bytes make a valid Plain value.
-    unsafe { std::ptr::copy_nonoverlapping(frame[HEADER..].as_ptr(), (&mut v as *mut T).cast::<u8>(), h.len) };
-    Ok(v)
+    T::take(&frame[HEADER..HEADER + h.len])
 }
 
 #[cfg(test)]
@@ -198,15 +252,41 @@ mod tests {
 
     #[test]
     fn a_sample_survives_the_trip_and_its_zero_tail_stays_home() {
-        let mut scan = LaserScan { seq: 7, beams: 3, ..Default::default() };
-        scan.ranges[..3].copy_from_slice(&[1.0, 2.0, 3.5]);
+        let cmd = RobotCommand { seq: 7, eta: [0.5, -0.25], ..Default::default() };
+        let mut buf = Vec::new();
+        encode(&mut buf, Channel::RobotCommand, 42, 9, &cmd);
+        assert!(buf.len() < HEADER + 72, "the zero tail (ξ, gripper, …) is not sent ({} bytes)", buf.len());
+        let h = header(&buf).unwrap();
+        assert_eq!((h.channel, h.sent_ns, h.frame), (Channel::RobotCommand, 42, 9));
+        assert_eq!(decode::<RobotCommand>(&buf, &h).unwrap(), cmd);
+    }
+
+    #[test]
+    fn a_scan_travels_in_millimetres_and_a_wrong_beam_count_is_refused() {
+        let mut scan = LaserScan { seq: 7, beams: 4, angle_increment: 0.006, mount: [0.3, 0.0, 0.0], ..Default::default() };
+        scan.ranges[..4].copy_from_slice(&[1.23449, 0.0, 5.6, 80.0]);
         let mut buf = Vec::new();
         encode(&mut buf, Channel::Laser, 42, 9, &scan);
-        assert!(buf.len() < HEADER + 80 + 3 * 8 + 1, "the 1078 empty beams are not sent ({} bytes)", buf.len());
+        assert_eq!(buf.len(), HEADER + SCAN_HEAD + 4 * 2, "a u16 per beam");
         let h = header(&buf).unwrap();
-        assert_eq!((h.channel, h.sent_ns, h.frame), (Channel::Laser, 42, 9));
         let back: LaserScan = decode(&buf, &h).unwrap();
-        assert_eq!(back, scan);
+        assert_eq!((back.seq, back.beams, back.angle_increment, back.mount), (7, 4, 0.006, [0.3, 0.0, 0.0]));
+        assert_eq!(&back.ranges[..5], &[1.234, 0.0, 5.6, 65.535, 0.0], "rounded to mm, 0 (no return) kept, saturated");
+        // 682 beams: 1.4 kB on the wire instead of 5.5 kB
+        let full = LaserScan { beams: 682, ranges: [2.5; LaserScan::MAX_BEAMS], ..Default::default() };
+        encode(&mut buf, Channel::Laser, 1, 1, &full);
+        assert_eq!(buf.len(), HEADER + SCAN_HEAD + 1364);
+        // a payload whose beam count disagrees with its header
+        let mut bad = buf.clone();
+        bad.truncate(bad.len() - 2);
+        let n = (bad.len() - HEADER) as u32;
+        bad[12..16].copy_from_slice(&n.to_le_bytes());
+        assert_eq!(decode::<LaserScan>(&bad, &header(&bad).unwrap()).unwrap_err(), Malformed::Length);
+        let mut odd = buf.clone();
+        odd.push(1);
+        let n = (odd.len() - HEADER) as u32;
+        odd[12..16].copy_from_slice(&n.to_le_bytes());
+        assert_eq!(decode::<LaserScan>(&odd, &header(&odd).unwrap()).unwrap_err(), Malformed::Length);
     }
 
     #[test]

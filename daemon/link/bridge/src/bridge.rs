@@ -12,14 +12,15 @@ use anyhow::{anyhow, Context, Result};
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender};
 use serde::Serialize;
 use shm_types::ipc::{send, Ipc, Pub, Sample, Sub};
-use shm_types::{now_ns, IpcConfig, LaserScan, RobotCommand, RobotFeedback, SimRoom, SimTruth, SimWorld};
-use std::collections::HashMap;
+use shm_types::{now_ns, IpcConfig, LaserScan, LinkStatus, RobotCommand, RobotFeedback, SimRoom, SimTruth, SimWorld};
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use teleop_link::accept::{Inlet, InletCounts, Refused, StampMut};
 use teleop_link::channels::{Channel, Side};
 use teleop_link::clock::ClockSync;
 use teleop_link::config::LinkConfig;
+use teleop_link::pace::{PaceParams, Pacer};
 use teleop_link::wire::{self, Header, Ping, Plain, Pong};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority, Reliability};
@@ -31,6 +32,41 @@ const STARTUP_PROBES: u64 = 40;
 const STARTUP_PROBE_PERIOD_NS: u64 = 20_000_000;
 /// frames waiting for the loop; more than this and Zenoh's thread drops the newest
 const QUEUE: usize = 512;
+/// the link's status for the view, this often
+const STATUS_PERIOD_NS: u64 = 500_000_000;
+/// probes the status's loss counts over
+const RECENT_PROBES: usize = 50;
+
+/// The last probes sent (t1) and whether each was answered, for the loss the view shows; those
+/// sent before the first answer (the other station not yet there) do not count.
+struct RecentProbes(VecDeque<(u64, bool)>, Option<u64>);
+
+impl RecentProbes {
+    fn sent(&mut self, t1: u64) {
+        if self.0.len() == RECENT_PROBES {
+            self.0.pop_front();
+        }
+        self.0.push_back((t1, false));
+    }
+    fn answered(&mut self, t1: u64) {
+        if let Some(p) = self.0.iter_mut().find(|p| p.0 == t1) {
+            p.1 = true;
+        }
+        self.1.get_or_insert(t1);
+    }
+    /// Of the probes sent before `before` (the newer may still be on their way), the share not
+    /// answered.
+    fn loss(&self, before: u64) -> f64 {
+        let Some(first) = self.1 else { return 0.0 };
+        let old = self.0.iter().filter(|p| p.0 < before && p.0 >= first);
+        let (n, lost) = old.fold((0u32, 0u32), |(n, l), p| (n + 1, l + !p.1 as u32));
+        if n == 0 {
+            0.0
+        } else {
+            lost as f64 / n as f64
+        }
+    }
+}
 
 pub struct Opts {
     pub side: Side,
@@ -65,6 +101,8 @@ pub struct OutCounts {
     /// newer local samples came before the channel's next slot: only the newest goes
     pub thinned: u64,
     pub put_errors: u64,
+    /// frame bytes put
+    pub bytes: u64,
 }
 
 /// A sample type the bridge carries: plain bytes on the wire, a header, a stamp to rewrite, an
@@ -77,6 +115,8 @@ struct Out<T: Carried> {
     sub: Sub<T>,
     publisher: Publisher<'static>,
     period_ns: u64,
+    /// the pacing never makes the period longer than this
+    floor_ns: u64,
     next_due: u64,
     pending: Option<T>,
     frame: u64,
@@ -85,13 +125,13 @@ struct Out<T: Carried> {
 }
 
 trait Outlet {
-    fn tick(&mut self, now_mono: u64, host: HostClock);
+    fn tick(&mut self, now_mono: u64, host: HostClock, pacer: &Pacer);
     fn channel(&self) -> Channel;
     fn counts(&self) -> OutCounts;
 }
 
 impl<T: Carried> Outlet for Out<T> {
-    fn tick(&mut self, now: u64, host: HostClock) {
+    fn tick(&mut self, now: u64, host: HostClock, pacer: &Pacer) {
         while let Ok(Some(s)) = self.sub.receive() {
             if self.pending.replace(*s).is_some() {
                 self.counts.thinned += 1;
@@ -101,12 +141,15 @@ impl<T: Carried> Outlet for Out<T> {
             return;
         }
         let Some(mut s) = self.pending.take() else { return };
-        self.next_due = now.max(self.next_due) + self.period_ns;
+        self.next_due = now.max(self.next_due) + pacer.period(self.period_ns, self.floor_ns);
         s.set_stamp(host.to_host(s.stamp_ns()));
         self.frame += 1;
         wire::encode(&mut self.buf, self.channel, host.to_host(now), self.frame, &s);
         match self.publisher.put(self.buf.clone()).wait() {
-            Ok(()) => self.counts.sent += 1,
+            Ok(()) => {
+                self.counts.sent += 1;
+                self.counts.bytes += self.buf.len() as u64;
+            }
             Err(_) => self.counts.put_errors += 1,
         }
     }
@@ -215,6 +258,13 @@ pub struct Stats {
     pub queue_full: u64,
     /// times the link went down (no probe answered for `link.down_after_ms`)
     pub down_events: u64,
+    /// the pacing's share of the configured rates (`teleop_link::pace`), over the run
+    pub pace_scale_p50: Option<f64>,
+    pub pace_scale_min: Option<f64>,
+    /// the queue this bridge built on the link, as its probes found it, ms
+    pub queue_ms_p50: Option<f64>,
+    pub queue_ms_p99: Option<f64>,
+    pub pace_decreases: u64,
     pub inbound: Vec<ChannelStats>,
     pub outbound: Vec<OutStats>,
 }
@@ -233,11 +283,17 @@ fn publisher(session: &zenoh::Session, key: String, best_effort: bool, express: 
 }
 
 fn out<T: Carried>(ipc: &Ipc, session: &zenoh::Session, cfg: &LinkConfig, c: Channel, period_ns: u64) -> Result<Box<dyn Outlet>> {
+    let floor_ns = match c {
+        Channel::RobotCommand | Channel::RobotFeedback => (1e9 / cfg.min_hz) as u64,
+        Channel::SimTruth => (1e9 / cfg.min_truth_hz) as u64,
+        _ => u64::MAX,
+    };
     Ok(Box::new(Out::<T> {
         channel: c,
         sub: ipc.subscriber::<T>(&c.service(&ipc.names))?,
         publisher: publisher(session, c.key(&cfg.key_prefix, Side::Robot), c.best_effort(), c == Channel::RobotCommand)?,
         period_ns,
+        floor_ns,
         next_due: 0,
         pending: None,
         frame: 0,
@@ -261,12 +317,15 @@ fn pct(h: &hdrhistogram::Histogram<u64>, q: f64) -> Option<f64> {
 
 /// Opens the session on a thread of its own: the operator's keeps dialling until the robot's
 /// station answers, and SIGTERM must still stop the bridge meanwhile (None then).
-fn open(zcfg: zenoh::Config) -> Result<Option<zenoh::Session>> {
+fn open(zcfg: zenoh::Config, sd: &mut shm_types::notify::Notifier) -> Result<Option<zenoh::Session>> {
     let (tx, rx) = bounded(1);
     std::thread::spawn(move || {
         let _ = tx.send(zenoh::open(zcfg).wait());
     });
     loop {
+        // still alive while it dials: systemd's watchdog must not restart a bridge whose other
+        // station is not up yet
+        sd.watchdog();
         match rx.recv_timeout(std::time::Duration::from_millis(50)) {
             Ok(r) => return r.map(Some).map_err(|e| anyhow!("zenoh session: {e}")),
             Err(RecvTimeoutError::Timeout) if shm_types::process::stop_requested() => return Ok(None),
@@ -286,14 +345,23 @@ pub fn run(o: Opts) -> Result<Stats> {
     let (side, cfg) = (o.side, &o.cfg);
     let host = HostClock(o.clock_offset_ns);
     let zcfg = session::config(cfg, side)?;
-    let Some(session) = open(zcfg)? else { return Ok(Stats::stopped_before_connecting(side)) };
+    // ready once its configuration and certificates passed (the caller checked them): the
+    // other station may come up much later
+    let mut sd = shm_types::notify::Notifier::from_env();
+    sd.ready();
+    sd.status("dialling the other station");
+    let Some(session) = open(zcfg, &mut sd)? else {
+        sd.stopping();
+        return Ok(Stats::stopped_before_connecting(side));
+    };
     let ipc = Ipc::open_cfg(&o.ipc, &format!("teleop-link-{}", side.name())).context("iceoryx2")?;
 
     let hz = |c: Channel| match c {
         Channel::RobotCommand => cfg.command_hz,
         Channel::RobotFeedback => cfg.feedback_hz,
         Channel::SimTruth => cfg.truth_hz,
-        // scans and the world as they come (slower than the feedback)
+        Channel::Laser => cfg.laser_hz,
+        // the world as it comes (slower than the feedback)
         _ => cfg.feedback_hz,
     };
     let period = |c: Channel| (1e9 / hz(c)) as u64;
@@ -394,6 +462,11 @@ pub fn run(o: Opts) -> Result<Stats> {
     let probe_ns = (1e9 / cfg.probe_hz) as u64;
     let down_ns = (cfg.down_after_ms * 1e6) as u64;
     let mut clock = ClockSync::default();
+    let mut pacer = Pacer::new(PaceParams::default());
+    if !cfg.pace {
+        pacer = Pacer::new(PaceParams { min_scale: 1.0, ..PaceParams::default() });
+    }
+    let (mut scales, mut queues) = (histo(), histo());
     let mut rtts = histo();
     let (mut probes_sent, mut probes_answered, mut malformed, mut down_events) = (0u64, 0u64, 0u64, 0u64);
     let mut probes_before_link = 0u64;
@@ -401,12 +474,15 @@ pub fn run(o: Opts) -> Result<Stats> {
     let mut last_answer: Option<u64> = None;
     let mut down = true;
     let mut ping_buf = Vec::with_capacity(wire::HEADER + 8);
+    let status_out = ipc.publisher::<LinkStatus>(&ipc.names.link_status())?;
+    let (mut recent, mut next_status, mut status_seq, mut last_rtt) = (RecentProbes(VecDeque::with_capacity(RECENT_PROBES), None), start, 0u64, 0u64);
     let mut next_log = start + 5_000_000_000;
     while !shm_types::process::stop_requested() && end.is_none_or(|e| now_ns() < e) {
+        sd.watchdog();
         let now = now_ns();
         if now >= next_tick {
             for o in outlets.iter_mut() {
-                o.tick(now, host);
+                o.tick(now, host, &pacer);
             }
             next_tick = (next_tick + tick_ns).max(now);
         }
@@ -416,6 +492,7 @@ pub fn run(o: Opts) -> Result<Stats> {
             wire::encode(&mut ping_buf, Channel::Ping, t1, probes_sent + 1, &Ping { t1 });
             if ping_out.put(ping_buf.clone()).wait().is_ok() {
                 probes_sent += 1;
+                recent.sent(t1);
             }
             let period = if probes_sent < STARTUP_PROBES && clock.exchanges < STARTUP_PROBES { STARTUP_PROBE_PERIOD_NS } else { probe_ns };
             next_probe = now + period;
@@ -423,6 +500,7 @@ pub fn run(o: Opts) -> Result<Stats> {
         let quiet = last_answer.is_none_or(|t| now.saturating_sub(t) > down_ns);
         if quiet != down {
             down = quiet;
+            sd.status(if down { "link down" } else { "linked" });
             if down {
                 down_events += 1;
                 tracing::warn!(side = side.name(), "link down: no probe answered for {} ms", cfg.down_after_ms);
@@ -430,11 +508,42 @@ pub fn run(o: Opts) -> Result<Stats> {
                 tracing::info!(side = side.name(), "link up: offset {:.3} ms", clock.offset_ns().unwrap_or(0) as f64 * 1e-6);
             }
         }
+        if now >= next_status {
+            next_status = now + STATUS_PERIOD_NS;
+            status_seq += 1;
+            let ms = |ns: u64| ns as f64 * 1e-6;
+            // a probe counts as lost once twice the newest round trip (and 100 ms) have passed
+            let patience = 2 * last_rtt.max(clock.best_rtt_ns().unwrap_or(0)) + 100_000_000;
+            let refused = inlets.values().map(|p| p.counts().refused()).sum::<u64>() + malformed;
+            let status = LinkStatus {
+                seq: status_seq,
+                stamp_ns: now,
+                up: !down as u32,
+                side: (side == Side::Robot) as u32,
+                rtt_ms: ms(last_rtt),
+                rtt_min_ms: ms(clock.best_rtt_ns().unwrap_or(0)),
+                loss: recent.loss(host.now().saturating_sub(patience)),
+                offset_ms: clock.offset_ns().unwrap_or(0) as f64 * 1e-6,
+                pace_scale: pacer.scale(),
+                queue_ms: ms(pacer.queue_ns),
+                refused,
+            };
+            if send(&status_out, status).is_err() {
+                tracing::warn!("iceoryx2 refused the link's status");
+            }
+        }
         if now >= next_log {
             next_log = now + 5_000_000_000;
-            tracing::debug!(side = side.name(), rtt_ms = pct(&rtts, 0.5), "link");
+            tracing::info!(
+                side = side.name(),
+                rtt_ms = pct(&rtts, 0.5),
+                scale = pacer.scale(),
+                queue_ms = pacer.queue_ns as f64 * 1e-6,
+                decreases = pacer.decreases,
+                "link"
+            );
         }
-        let wake = next_tick.min(next_probe);
+        let wake = next_tick.min(next_probe).min(next_status);
         let timeout = std::time::Duration::from_nanos(wake.saturating_sub(now_ns()));
         let first = match rx.recv_timeout(timeout) {
             Ok(a) => a,
@@ -453,8 +562,13 @@ pub fn run(o: Opts) -> Result<Stats> {
                                 probes_before_link = probes_sent.saturating_sub(1);
                             }
                             probes_answered += 1;
+                            recent.answered(p.t1);
+                            last_rtt = rtt;
                             last_answer = Some(host.to_mono(t4));
                             let _ = rtts.record((rtt / 1000).max(1));
+                            pacer.answered(t4, p.t1, p.t2, clock.best_rtt_ns().unwrap_or(rtt));
+                            let _ = scales.record((pacer.scale() * 1e6) as u64);
+                            let _ = queues.record((pacer.queue_ns / 1000).max(1));
                         }
                     } else {
                         malformed += 1;
@@ -470,6 +584,7 @@ pub fn run(o: Opts) -> Result<Stats> {
             }
         }
     }
+    sd.stopping();
     let seconds = (now_ns() - start) as f64 * 1e-9;
     let mut inbound = Vec::new();
     for c in Channel::sent_by(side.other()) {
@@ -505,6 +620,11 @@ pub fn run(o: Opts) -> Result<Stats> {
         malformed,
         queue_full: counts.queue_full.load(Ordering::Relaxed),
         down_events,
+        pace_scale_p50: pct(&scales, 0.5).map(|v| v * 1e-3),
+        pace_scale_min: (!scales.is_empty()).then(|| scales.min() as f64 * 1e-6),
+        queue_ms_p50: pct(&queues, 0.5),
+        queue_ms_p99: pct(&queues, 0.99),
+        pace_decreases: pacer.decreases,
         inbound,
         outbound,
     })

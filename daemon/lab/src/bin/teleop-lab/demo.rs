@@ -494,6 +494,11 @@ pub fn run(args: DemoArgs) -> Result<i32> {
     if let Some((_, plan)) = &link {
         console.say(&format!("demo: the stations {}", plan.how));
     }
+    // the stations' staleness rules, fitted to the link's round trip (SPEC 8)
+    let config = match &args.link {
+        Some(l) => Some(crate::demo_link::station_config(args.config.as_deref(), l.rtt_ms, &dir, &mut |m| console.say(m))?),
+        None => args.config.clone(),
+    };
     let robot_prefix = link.as_ref().map_or(prefix.clone(), |(_, p)| p.robot_prefix.clone());
     let robot_wrap = link.as_ref().and_then(|(_, p)| p.netns.as_ref()).map(|n| n.wrap(1)).unwrap_or_default();
     let operator_wrap = link.as_ref().and_then(|(_, p)| p.netns.as_ref()).map(|n| n.wrap(0)).unwrap_or_default();
@@ -502,7 +507,7 @@ pub fn run(args: DemoArgs) -> Result<i32> {
         let stats = dir.join(format!("{name}.json"));
         let mut a: Vec<String> =
             vec!["run".into(), "--prefix".into(), pfx.into(), "--stats-json".into(), stats.display().to_string(), "--die-with-parent".into()];
-        if let Some(c) = &args.config {
+        if let Some(c) = &config {
             a.extend(["--config".into(), c.display().to_string()]);
         }
         a.extend(extra.iter().cloned());
@@ -787,6 +792,15 @@ fn print_summary(s: &Value) {
             l["dropped_stale"],
             n("command_age_ms_p50"),
             l["down_events"]
+        );
+        let pace = |side: &str, k: &str| 100.0 * l[side][k].as_f64().unwrap_or(f64::NAN);
+        eprintln!(
+            "  link pacing     rate p50 {:.0} % (operator's) {:.0} % (robot's) of the configured; queue p99 {:.0} / {:.0} ms; feedback {:.1} ms old on arrival (p50)",
+            pace("pace_operator", "scale_p50"),
+            pace("pace_robot", "scale_p50"),
+            l["pace_operator"]["queue_ms_p99"].as_f64().unwrap_or(f64::NAN),
+            l["pace_robot"]["queue_ms_p99"].as_f64().unwrap_or(f64::NAN),
+            n("feedback_age_ms_p50"),
         );
     }
     let f = &s["feel"];

@@ -204,6 +204,11 @@ pub fn summary(operator: &Value, robot: &Value, relay: &Value, how: &str) -> Val
             0.0
         }
     };
+    let pace = |v: &Value| {
+        json!({ "scale_p50": v["pace_scale_p50"], "scale_min": v["pace_scale_min"], "queue_ms_p50": v["queue_ms_p50"],
+                "queue_ms_p99": v["queue_ms_p99"], "decreases": v["pace_decreases"] })
+    };
+    let fb = operator["inbound"].as_array().and_then(|a| a.iter().find(|c| c["channel"] == "robot_feedback")).cloned().unwrap_or(Value::Null);
     let cmd = robot["inbound"].as_array().and_then(|a| a.iter().find(|c| c["channel"] == "robot_command")).cloned().unwrap_or(Value::Null);
     json!({
         "how": how,
@@ -217,6 +222,39 @@ pub fn summary(operator: &Value, robot: &Value, relay: &Value, how: &str) -> Val
         "commands_received": cmd["accepted"],
         "command_age_ms_p50": cmd["age_ms_p50"],
         "command_age_ms_p99": cmd["age_ms_p99"],
+        "feedback_received": fb["accepted"],
+        "feedback_age_ms_p50": fb["age_ms_p50"],
+        "feedback_age_ms_p99": fb["age_ms_p99"],
         "down_events": operator["down_events"].as_u64().unwrap_or(0) + robot["down_events"].as_u64().unwrap_or(0),
+        // each bridge's pacing (teleop_link::pace): its share of the configured rates, the queue
+        // it built on the link
+        "pace_operator": pace(operator),
+        "pace_robot": pace(robot),
     })
+}
+
+/// The stations' configuration for a link of round trip `rtt_ms`: the staleness rules count from
+/// arrivals, and over a lossy long link QUIC holds what it sends for up to a round trip after a
+/// loss (its window has to reopen). So robot-proxy's deadman becomes at least 1.5 round trips and
+/// 50 ms (1 s at most), teleopd's `robot_stale_ms` at least 1.5 round trips and 100 ms, and
+/// `lost_link_ms` at least twice that; a longer one is kept. Written to `dir`, and what changed
+/// is said.
+pub fn station_config(path: Option<&Path>, rtt_ms: f64, dir: &Path, say: &mut dyn FnMut(&str)) -> Result<PathBuf> {
+    let mut s = teleop_lab::stack::StackConfig::load(path, None).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (r, sup) = (&mut s.robot, &mut s.mapping.supervision);
+    let before = (r.deadman_ms, sup.robot_stale_ms, sup.lost_link_ms);
+    // (robot-proxy's deadman is at most 1 s: a longer link gets that)
+    r.deadman_ms = r.deadman_ms.max((1.5 * rtt_ms + 50.0).min(1000.0));
+    sup.robot_stale_ms = sup.robot_stale_ms.max(1.5 * rtt_ms + 100.0);
+    sup.lost_link_ms = sup.lost_link_ms.max(2.0 * sup.robot_stale_ms);
+    let after = (r.deadman_ms, sup.robot_stale_ms, sup.lost_link_ms);
+    if after != before {
+        say(&format!(
+            "demo: for a {rtt_ms} ms round trip: robot.deadman_ms {:.0}, mapping.supervision.robot_stale_ms {:.0}, lost_link_ms {:.0} (were {:.0}, {:.0}, {:.0})",
+            after.0, after.1, after.2, before.0, before.1, before.2
+        ));
+    }
+    let out = dir.join("stations.toml");
+    std::fs::write(&out, toml::to_string(&s)?).with_context(|| format!("writing {}", out.display()))?;
+    Ok(out)
 }

@@ -109,54 +109,7 @@ enum Cmd {
     Study(study::StudyArgs),
     /// Run every case on every world (the paper's task) and write a Markdown table of the task
     /// figures beside the paper's Table 3.
-    TaskReport {
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// world files (default: config/worlds/{default,narrow,far,cabinet,hall}.toml)
-        #[arg(long, value_delimiter = ',')]
-        worlds: Vec<PathBuf>,
-        /// cases (default: all seven names; S1 = C1 and S2 = C5 run once each, as S1 and S2)
-        #[arg(long, value_delimiter = ',', value_parser = parse_case)]
-        cases: Vec<Case>,
-        /// the real processes through `teleopd demo` (minutes per run) instead of the lockstep
-        /// loop on simulated time (about a second per run)
-        #[arg(long)]
-        real: bool,
-        /// per-run bound, s
-        #[arg(long, default_value_t = 600.0)]
-        seconds: f64,
-        /// write the Markdown here (it is also printed)
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// also every run as a JSON line here (condition, operator, run, the task figures with
-        /// the time per phase, the slips)
-        #[arg(long)]
-        runs_json: Option<PathBuf>,
-        /// simulated operators drawn from the population (haptic-driver/operator/src/population.rs)
-        #[arg(long, default_value_t = 3)]
-        operators: u64,
-        /// runs per operator (each with its own motor noise)
-        #[arg(long, default_value_t = 5)]
-        repeats: u64,
-        /// the population's seed: the same seed gives the same operators and runs
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// threads for the lockstep runs (0: one per core); `--real` runs one at a time
-        #[arg(long, default_value_t = 0)]
-        jobs: usize,
-        /// also S2 / S1 over the unknowns (x_max, neutral, gains, laser noise, d, decision time,
-        /// world scale), on the first world
-        #[arg(long)]
-        sensitivity: bool,
-        /// the passivity controller at the haptic port for every run: `tdpa` or `off`
-        /// (default: `haptic.passivity.controller`)
-        #[arg(long, value_parser = parse_controller)]
-        passivity: Option<haptic_driver::passivity::Controller>,
-        /// the contact force for every run: `model` (the robot's surface against this tick's arm
-        /// reference) or `measured` (default: `mapping.feedback.contact`)
-        #[arg(long, value_parser = parse_contact)]
-        contact: Option<teleop_core::feedback::ContactSource>,
-    },
+    TaskReport(task_report::Args),
     /// Draw SVG figures.
     Plot {
         #[command(subcommand)]
@@ -414,28 +367,10 @@ fn main() {
             eprintln!("teleopd study: {e:#}");
             1
         }),
-        Cmd::TaskReport { config, worlds, cases, real, seconds, out, runs_json, operators, repeats, seed, jobs, sensitivity, passivity, contact } => {
-            task_report::run(task_report::Args {
-                config,
-                worlds,
-                cases,
-                real,
-                seconds,
-                out,
-                runs_json,
-                operators,
-                repeats,
-                seed,
-                jobs,
-                sensitivity,
-                passivity,
-                contact,
-            })
-            .unwrap_or_else(|e| {
-                eprintln!("teleopd task-report: {e:#}");
-                1
-            })
-        }
+        Cmd::TaskReport(a) => task_report::run(a).unwrap_or_else(|e| {
+            eprintln!("teleopd task-report: {e:#}");
+            1
+        }),
         Cmd::Plot { what } => plot(what),
         Cmd::Eval { what: EvalKind::Tlx, config } => match load(&Common { config, prefix: None }) {
             Ok(_) => match process::eval_lines(std::io::stdin().lock(), std::io::stdout().lock(), teleop_lab::tlx::eval_tlx) {

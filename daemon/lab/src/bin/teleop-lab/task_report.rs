@@ -11,24 +11,67 @@ use std::path::PathBuf;
 use teleop_core::cases::Case;
 use teleop_lab::evaluation::{self, cell, paired_ratio, wilson, RunResult, RunSpec};
 use teleop_lab::stack::StackConfig;
+use teleop_link::model::LinkParams;
 
+#[derive(clap::Args)]
 pub struct Args {
+    #[arg(long)]
     pub config: Option<PathBuf>,
+    /// world files (default: config/worlds/{default,narrow,far,cabinet,hall}.toml)
+    #[arg(long, value_delimiter = ',')]
     pub worlds: Vec<PathBuf>,
+    /// cases (default: all seven names; S1 = C1 and S2 = C5 run once each, as S1 and S2)
+    #[arg(long, value_delimiter = ',', value_parser = crate::parse_case)]
     pub cases: Vec<Case>,
+    /// the real processes through `teleopd demo` (minutes per run) instead of the lockstep
+    /// loop on simulated time (about a second per run)
+    #[arg(long)]
     pub real: bool,
+    /// per-run bound, s
+    #[arg(long, default_value_t = 600.0)]
     pub seconds: f64,
+    /// write the Markdown here (it is also printed)
+    #[arg(long)]
     pub out: Option<PathBuf>,
+    /// also every run as a JSON line here (condition, operator, run, the task figures with
+    /// the time per phase, the slips)
+    #[arg(long)]
     pub runs_json: Option<PathBuf>,
+    /// simulated operators drawn from the population (haptic-driver/operator/src/population.rs)
+    #[arg(long, default_value_t = 3)]
     pub operators: u64,
+    /// runs per operator (each with its own motor noise)
+    #[arg(long, default_value_t = 5)]
     pub repeats: u64,
+    /// the population's seed: the same seed gives the same operators and runs
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// threads for the lockstep runs (0: one per core); `--real` runs one at a time
+    #[arg(long, default_value_t = 0)]
     pub jobs: usize,
+    /// also S2 / S1 over the unknowns (x_max, neutral, gains, laser noise, d, decision time,
+    /// world scale), on the first world
+    #[arg(long)]
     pub sensitivity: bool,
-    /// the passivity controller for every run (None: as configured)
+    /// the passivity controller at the haptic port for every run: `tdpa` or `off`
+    /// (default: `haptic.passivity.controller`)
+    #[arg(long, value_parser = crate::parse_controller)]
     pub passivity: Option<haptic_driver::passivity::Controller>,
-    /// where f_tou comes from for every run (None: as configured)
+    /// the contact force for every run: `model` (the robot's surface against this tick's arm
+    /// reference) or `measured` (default: `mapping.feedback.contact`)
+    #[arg(long, value_parser = crate::parse_contact)]
     pub contact: Option<teleop_core::feedback::ContactSource>,
+    /// the two stations apart, at each of these round trips (ms): the lockstep loop's link
+    /// model, or with `--real` the demo's `--link zenoh` through the relay; every case and
+    /// world at each
+    #[arg(long, value_delimiter = ',')]
+    pub rtt_ms: Vec<f64>,
+    /// with `--rtt-ms`: the jitter each way, ± this share of the one-way delay
+    #[arg(long, default_value_t = 0.1)]
+    pub jitter: f64,
+    /// with `--rtt-ms`: the share of samples (datagrams, with `--real`) lost each way
+    #[arg(long, default_value_t = 0.01)]
+    pub loss: f64,
 }
 
 /// The paper's Table 3, simulated robot: T_task S1, S2 (s).
@@ -49,6 +92,8 @@ struct Condition {
     stack: StackConfig,
     world_def: World,
     world_path: PathBuf,
+    /// the link between the stations (ideal: one host)
+    link: LinkParams,
 }
 
 fn load_world(p: &PathBuf) -> Result<(String, World)> {
@@ -78,7 +123,9 @@ const REFERENCE_REPEATS: u64 = 10;
 fn run_lockstep(c: &Condition, spec: &RunSpec, seed: u64, seconds: f64) -> RunResult {
     let mut s = c.stack.clone();
     s.operator = evaluation::operator(&s.operator(), seed, spec.operator, spec.repeat);
-    match teleop_lab::lockstep::run_task(&s, c.world_def.clone(), seconds) {
+    // each run its own losses and jitter, the same for every case (paired)
+    let link = teleop_lab::lockstep::Link { params: c.link, seed: seed ^ (spec.operator << 32) ^ (spec.repeat << 16) ^ 0x5eed };
+    match teleop_lab::lockstep::run_task_over(&s, c.world_def.clone(), seconds, link, |_| {}) {
         Ok(r) => RunResult { spec: *spec, summary: r.summary, slips: r.slips, presses: r.presses, gave_up: r.gave_up, error: None },
         Err(e) => failed(spec, e),
     }
@@ -116,16 +163,14 @@ fn run_real(c: &Condition, spec: &RunSpec, seed: u64, seconds: f64) -> RunResult
         Ok(x) => x,
         Err(e) => return fail(e.to_string()),
     };
-    let st = std::process::Command::new(exe)
-        .args(["demo", "--case", c.case.name(), "--seconds", &seconds.to_string(), "--summary-json"])
-        .arg(&json)
-        .arg("--world")
-        .arg(&c.world_path)
-        .arg("--config")
-        .arg(&cfg)
-        .stdin(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .status();
+    let mut cmd = std::process::Command::new(exe);
+    cmd.args(["demo", "--case", c.case.name(), "--seconds", &seconds.to_string(), "--no-view", "--summary-json"]).arg(&json);
+    if c.link != LinkParams::IDEAL {
+        let p = &c.link;
+        cmd.args(["--link", "zenoh", "--rtt-ms", &(p.delay_ns as f64 * 2e-6).to_string(), "--jitter-ms", &(p.jitter_ns as f64 * 1e-6).to_string()]);
+        cmd.args(["--loss", &p.loss.to_string()]);
+    }
+    let st = cmd.arg("--world").arg(&c.world_path).arg("--config").arg(&cfg).stdin(std::process::Stdio::null()).stderr(std::process::Stdio::null()).status();
     let _ = std::fs::remove_file(&cfg);
     let text = match std::fs::read_to_string(&json) {
         Ok(t) => t,
@@ -232,11 +277,23 @@ pub fn run(mut args: Args) -> Result<i32> {
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
     };
 
+    let links: Vec<(String, LinkParams)> = if args.rtt_ms.is_empty() {
+        vec![(String::new(), LinkParams::IDEAL)]
+    } else {
+        let mut v = Vec::new();
+        for &rtt in &args.rtt_ms {
+            let p = LinkParams::from_rtt_ms(rtt, rtt * 0.5 * args.jitter, args.loss).map_err(|e| anyhow::anyhow!("--rtt-ms/--jitter/--loss: {e}"))?;
+            v.push((format!(" @ {rtt} ms"), p));
+        }
+        v
+    };
     let mut conds: Vec<Condition> = Vec::new();
     let mut first_world = None;
-    for p in &args.worlds {
-        let (name, world) = load_world(p)?;
-        first_world.get_or_insert((name.clone(), world.clone(), p.clone()));
+    for (p, (at, link)) in args.worlds.iter().flat_map(|w| links.iter().map(move |l| (w, l))) {
+        let (world_name, world) = load_world(p)?;
+        let name = format!("{world_name}{at}");
+        let link = *link;
+        first_world.get_or_insert((world_name.clone(), world.clone(), p.clone()));
         for &case in &args.cases {
             conds.push(Condition {
                 world: name.clone(),
@@ -246,6 +303,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                 stack: with_case(&stack, case),
                 world_def: world.clone(),
                 world_path: p.clone(),
+                link,
             });
             if case.c_name() == Case::C1 {
                 conds.push(Condition {
@@ -256,6 +314,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                     stack: s1_at_k_v(&stack),
                     world_def: world.clone(),
                     world_path: p.clone(),
+                    link,
                 });
             }
         }
@@ -273,6 +332,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                     stack: with_case(&s, case),
                     world_def: w.clone(),
                     world_path: path.clone(),
+                    link: LinkParams::IDEAL,
                 });
             }
         }
@@ -442,7 +502,13 @@ pub fn run(mut args: Args) -> Result<i32> {
     writeln!(md)?;
     writeln!(md, "| world | S2 / S1 | S2 / S1 at k_v | switching: S2 / C3 | mapping: S2 / C4 | force feedback: S2 / C2 |")?;
     writeln!(md, "|---|---|---|---|---|---|")?;
-    let worlds: Vec<String> = args.worlds.iter().map(|p| p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()).collect();
+    // each world at each round trip, in the order run
+    let mut worlds: Vec<String> = Vec::new();
+    for c in conds.iter().take(main_conds) {
+        if !worlds.contains(&c.world) {
+            worlds.push(c.world.clone());
+        }
+    }
     let s2 = Case::S2.system().label();
     for w in &worlds {
         let ratio = |label: &str| match (find(w, label, ""), find(w, &s2, "")) {

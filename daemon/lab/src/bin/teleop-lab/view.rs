@@ -310,6 +310,7 @@ fn live(ipc_cfg: &shm_types::IpcConfig, geo: &Geometry, sh: &Shared) -> Result<(
     let mut stats = Inbox::<HapticStats>::new(ipc.subscriber(&n.haptic_stats())?);
     let mut laser = Inbox::<LaserScan>::new(ipc.subscriber(&n.laser())?);
     let mut world_in = Inbox::<SimWorld>::new(ipc.subscriber(&n.sim_world())?);
+    let mut link = Inbox::<shm_types::LinkStatus>::new(ipc.subscriber(&n.link_status())?);
     let source = json!({ "mode": "live", "prefix": ipc_cfg.prefix });
     publish(&sh.scene, scene_json(None, geo, &source));
     let mut sd = shm_types::notify::Notifier::from_env();
@@ -342,6 +343,10 @@ fn live(ipc_cfg: &shm_types::IpcConfig, geo: &Geometry, sh: &Shared) -> Result<(
         }
         if let Some(v) = stats.poll(now) {
             latest.stats = Some(v);
+        }
+        if let Some(v) = link.poll(now) {
+            latest.link = Some(v);
+            changed = true;
         }
         if let Some(v) = laser.poll(now) {
             publish(&sh.scan, scan_json(&v));

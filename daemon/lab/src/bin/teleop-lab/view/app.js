@@ -6,7 +6,7 @@
 const $ = (id) => document.getElementById(id);
 const STATUS_CLASS = {
   running: "running", resuming: "resuming", stylus_stale: "stale", robot_stale: "stale",
-  fault: "fault", starting: "idle", stopping: "idle", disengaged: "resuming",
+  fault: "fault", starting: "idle", stopping: "idle", disengaged: "resuming", await_neutral: "resuming",
 };
 // shm_types::Engagement, by value: whether a hand holds the stylus and the robot follows it
 const ENGAGEMENT = ["released", "docked", "await_neutral", "engaged", "clutched", "checking"];
@@ -19,6 +19,7 @@ const HAND_CLASS = {
 };
 const MODES = ["hold", "navigation", "manipulation", "blended", "reach-aware"];
 const ROBOT_FILL = "#1565c0"; // the base footprint (the browser test looks for this colour)
+const PREDICTED_STROKE = "#8e24aa"; // where the robot will be once the commands in flight arrive
 
 let scene = null;          // the last scene message
 let frame = null;          // the last frame message
@@ -270,6 +271,20 @@ function drawRobot(g, robot, f, X, Y, s) {
       g.beginPath(); g.arc(X(px), Y(py), rad, -yaw, -yaw - sweep, sweep > 0); g.stroke();
     }
   }
+
+  // where it will be once the commands still on their way arrive: an outline ahead of the one
+  // last seen, when the two differ by more than a centimetre or a degree
+  const q = robot.predicted;
+  if (q && (Math.hypot(q[0] - px, q[1] - py) > 0.01 || Math.abs(q[2] - yaw) > 0.0175)) {
+    const [L, Wd] = robot.footprint;
+    const qc = Math.cos(q[2]), qs = Math.sin(q[2]);
+    const Q = (fx, fy) => [q[0] + qc * fx - qs * fy, q[1] + qs * fx + qc * fy];
+    const pts = [[L / 2, Wd / 2], [-L / 2, Wd / 2], [-L / 2, -Wd / 2], [L / 2, -Wd / 2], [L / 2 + 0.08, 0]].map((v) => Q(v[0], v[1]));
+    g.strokeStyle = PREDICTED_STROKE; g.lineWidth = 3; g.setLineDash([8, 4]);
+    g.beginPath(); pts.slice(0, 4).forEach((p, i) => (i ? g.lineTo(X(p[0]), Y(p[1])) : g.moveTo(X(p[0]), Y(p[1])))); g.closePath(); g.stroke();
+    g.beginPath(); g.moveTo(X(q[0]), Y(q[1])); g.lineTo(X(pts[4][0]), Y(pts[4][1])); g.stroke();
+    g.setLineDash([]);
+  }
 }
 
 // ------------------------------------------------------------------ the arm's plane
@@ -370,7 +385,7 @@ function drawTexts(f, now) {
     st.textContent = cmd ? `no data (${(age / 1000).toFixed(0)} s)` : "waiting for the stack";
     st.className = "idle";
   } else if (cmd) {
-    const name = ["starting", "running", "stylus_stale", "robot_stale", "resuming", "fault", "stopping", "disengaged"][cmd.status] || "unknown";
+    const name = ["starting", "running", "stylus_stale", "robot_stale", "resuming", "fault", "stopping", "disengaged", "await_neutral"][cmd.status] || "unknown";
     st.textContent = name.replace("_", " ");
     st.className = STATUS_CLASS[name] || "idle";
   }
@@ -380,6 +395,18 @@ function drawTexts(f, now) {
     h.textContent = HAND_TEXT[e] || e;
     h.className = HAND_CLASS[e] || "idle";
     h.dataset.engagement = e;
+  }
+  // the link to the robot's station, as this station's bridge sees it (none: one host)
+  const ln = $("link");
+  if (f.link) {
+    const l = f.link, silent = !replay && f.send_ns - l.stamp_ns > 2e9;
+    ln.textContent = silent ? "bridge silent" : l.up ? `RTT ${l.rtt_ms.toFixed(0)} ms · loss ${(100 * l.loss).toFixed(1)} % · rate ${(100 * l.pace_scale).toFixed(0)} %` : "DOWN";
+    ln.className = silent || !l.up ? STATUS_CLASS.fault : l.loss > 0.05 || l.rtt_ms > 400 ? STATUS_CLASS.stylus_stale : STATUS_CLASS.running;
+    ln.dataset.rttMs = String(l.rtt_ms);
+    ln.dataset.loss = String(l.loss);
+  } else {
+    ln.textContent = "one host";
+    ln.className = "idle";
   }
   // a real robot: whether a guard node on its computer relays the base twist (GUARDED, bit 7);
   // the simulator has none to report (SIMULATED, bit 4)
