@@ -162,7 +162,9 @@ pub fn run_task_over(stack: &StackConfig, world: World, max_seconds: f64, link: 
     let sim = Simulator::new(world, r.youbot.clone(), r.base.clone(), r.sim.clone()).map_err(|e| e.to_string())?;
     let room = sim.world().to_room(r.sim.footprint)?;
     let h = &stack.haptic;
-    let op = Operator::new(stack.operator(), h.omni.clone(), crate::operator_switching(stack.mapping.case.switching));
+    let mut op = Operator::new(stack.operator(), h.omni.clone(), crate::operator_switching(stack.mapping.case.switching));
+    // what the view would show of the link
+    op.see_link(link.params.delay_ns as f64 * 2e-9);
     let truth = Rc::new(Cell::new(None));
     let phase = Rc::new(Cell::new((Phase::Waiting, Mind::default())));
     let pipe = Pipeline::new(h, h.nominal_max_force_n);

@@ -144,3 +144,20 @@ fn s2_is_done_over_a_100_ms_link_and_takes_longer_than_on_one_host() {
     assert!(late < 1000, "1 % loss does not make the feedback stale for long ({late} ticks)");
     assert!(apart.summary.feel.worst_energy_mj > -20.0, "the port stays passive: {:?}", apart.summary.feel);
 }
+
+/// Over a 300 ms link (±15 ms, 1 % lost each way) the simulated operator moves and waits (it
+/// aims each correction from a picture a round trip after its stroke, as the view shows the
+/// round trip): S2 and C3 on the default world are done, without a collision, and the contact
+/// rings for under 1 % of its time. A closed loop that corrects from the picture of an arm still
+/// on its way (the operator before it) overshot, re-planned and gave up here.
+#[test]
+fn over_a_300_ms_link_the_operator_moves_and_waits_and_the_task_is_done() {
+    let link = teleop_lab::lockstep::Link { params: teleop_link::model::LinkParams::from_rtt_ms(300.0, 15.0, 0.01).unwrap(), seed: 3 };
+    for case in [Case::S2, Case::C3] {
+        let mut s = StackConfig::default();
+        s.mapping.case = case.config();
+        let r = teleop_lab::lockstep::run_task_over(&s, World::from_toml_str(&world_file("default")).unwrap(), BOUND_S, link, |_| {}).unwrap();
+        check(case, "default over 300 ms", &r);
+        assert!(r.summary.feel.ringing_share < 0.01, "{}: rings {:?}", case.name(), r.summary.feel);
+    }
+}

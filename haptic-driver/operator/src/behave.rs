@@ -451,7 +451,7 @@ impl Operator {
             return;
         }
         if let Some(st) = self.stroke {
-            if !st.done(t) || at < st.t1 {
+            if !self.stroke_seen(&st, t, at) {
                 return;
             }
         }
@@ -647,7 +647,7 @@ impl Operator {
 
     fn lift(&mut self, t: f64, at: f64, s: &SimTruth) {
         if let Some(st) = self.stroke {
-            if !st.done(t) || at < st.t1 {
+            if !self.stroke_seen(&st, t, at) {
                 return;
             }
         }

@@ -30,7 +30,9 @@
 //!   and pressed again. Starting an action in the wrong mode (a forgotten switch) is noticed
 //!   when the wrong part moves, and switched then.
 //! * **reach**: Fitts'-law strokes (minimum jerk, scattered end points) towards where its belief
-//!   of the mapping puts the target, each followed by a look and a correction. An arm that
+//!   of the mapping puts the target, each followed by a look and a correction. Across a link it
+//!   moves and waits (Ferrell 1965): the look that aims the next stroke is at a picture that
+//!   arrived a round trip (as the view shows it) after the stroke ended. An arm that
 //!   falls short makes it drive closer (manual: switch, reposition, switch back).
 //! * **grip / lift**: hold still on the target and press the gripper button; lift after a grasp.
 //!
@@ -237,6 +239,8 @@ pub struct Operator {
     gave_up_at: Option<f64>,
     /// the engagement the stack shows (its status light): the robot follows only when engaged
     engagement_seen: Engagement,
+    /// the link's round trip as the view shows it, s (0: one host)
+    link_rtt_s: f64,
     /// button presses made, by bit (first, second)
     pub presses: [u64; 2],
     pub slips: Slips,
@@ -316,6 +320,7 @@ impl Operator {
             last_t: None,
             gave_up_at: None,
             engagement_seen: Engagement::Engaged,
+            link_rtt_s: 0.0,
             presses: [0; 2],
             slips: Slips::default(),
             auto_stuck: (0, [0.0; 2]),
@@ -398,6 +403,22 @@ impl Operator {
     /// once.)
     pub fn see_engagement(&mut self, e: Engagement) {
         self.engagement_seen = e;
+    }
+
+    /// The link's round trip as the view shows it (the stations apart), s. Under a delay people
+    /// move and wait (Ferrell 1965): after an aimed stroke they look again only at a picture that
+    /// can show its end, one round trip after it. Without this the next correction is aimed from
+    /// a picture of the arm still on its way, and overshoots. Non-finite or negative: ignored.
+    pub fn see_link(&mut self, rtt_s: f64) {
+        if rtt_s.is_finite() && rtt_s >= 0.0 {
+            self.link_rtt_s = rtt_s.min(10.0);
+        }
+    }
+
+    /// Whether a stroke's result can show in a picture that arrived at `at`: after its end and,
+    /// across a link, a round trip after it.
+    fn stroke_seen(&self, st: &Stroke, t: f64, at: f64) -> bool {
+        st.done(t) && at >= st.t1 + self.link_rtt_s
     }
 
     /// The force rendered on the stylus (device frame, N).

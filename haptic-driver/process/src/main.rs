@@ -462,7 +462,9 @@ fn run(
         (DeviceKind::Mock, Some((params, switching))) => {
             let op = Operator::new(params, cfg.omni.clone(), switching);
             let truth = Inbox::<SimTruth>::new(ipc.subscriber(&n.sim_truth())?);
-            let source = OperatorSource::new(op, truth, ipc_cfg, indicator.clone())?;
+            // the link's round trip, when the stations are apart (the operator's bridge publishes it)
+            let link = Inbox::<shm_types::LinkStatus>::new(ipc.subscriber(&n.link_status())?);
+            let source = OperatorSource::new(op, truth, link, ipc_cfg, indicator.clone())?;
             Box::new(MockDevice::new(source, cfg.nominal_max_force_n, cfg.period_ns()).with_omni(cfg.omni.clone()))
         }
         (_, None) => {

@@ -1,6 +1,7 @@
 //! `run --operator`: the mock stylus in the hand of the simulated operator, who watches the
 //! simulator's ground truth (`sim/truth`) and the room (`sim/room`), both published by
-//! robot-proxy's simulator backend.
+//! robot-proxy's simulator backend, and with the stations apart the link's status (its round
+//! trip, as the view shows it).
 
 use crossbeam_channel::Receiver;
 use haptic_driver::engage::Indicator;
@@ -9,7 +10,7 @@ use haptic_operator::{Operator, Plan, PlanRequest, Planner};
 use serde_json::json;
 use shm_types::ipc::{Inbox, Ipc};
 use shm_types::offthread::{self, Companion, Lane};
-use shm_types::{IpcConfig, SimRoom, SimTruth};
+use shm_types::{IpcConfig, LinkStatus, SimRoom, SimTruth};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -19,6 +20,7 @@ use std::time::Duration;
 pub struct OperatorSource {
     pub op: Operator,
     pub truth: Inbox<SimTruth>,
+    link: Inbox<LinkStatus>,
     requests: Lane<PlanRequest>,
     plans: Receiver<Plan>,
     planner: Option<JoinHandle<PlannerSummary>>,
@@ -28,19 +30,23 @@ pub struct OperatorSource {
 
 impl OperatorSource {
     /// The operator and its planner thread, which subscribes to the room on a node of its own.
-    pub fn new(op: Operator, truth: Inbox<SimTruth>, ipc: &IpcConfig, indicator: Indicator) -> std::io::Result<Self> {
+    pub fn new(op: Operator, truth: Inbox<SimTruth>, link: Inbox<LinkStatus>, ipc: &IpcConfig, indicator: Indicator) -> std::io::Result<Self> {
         let (requests, req_rx) = offthread::lane::<PlanRequest>(4);
         let (plan_tx, plans) = crossbeam_channel::bounded::<Plan>(4);
         let ipc = ipc.clone();
         let planner = offthread::spawn("operator-planner", Duration::from_millis(20), move || PlannerThread::open(&ipc, req_rx, plan_tx))?;
-        Ok(Self { op, truth, requests, plans, planner: Some(planner), indicator })
+        Ok(Self { op, truth, link, requests, plans, planner: Some(planner), indicator })
     }
 }
 
 impl StylusSource for OperatorSource {
     fn sample(&mut self, t_s: f64) -> ([f64; 6], u32) {
-        if let Some(t) = self.truth.poll(shm_types::now_ns()) {
+        let now = shm_types::now_ns();
+        if let Some(t) = self.truth.poll(now) {
             self.op.perceive(t_s, &t);
+        }
+        if let Some(l) = self.link.poll(now) {
+            self.op.see_link(if l.up == 1 { l.rtt_ms * 1e-3 } else { 0.0 });
         }
         if let Some(r) = self.op.take_request() {
             // a full lane drops it: the operator asks again when no answer comes
