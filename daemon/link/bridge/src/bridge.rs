@@ -462,10 +462,8 @@ pub fn run(o: Opts) -> Result<Stats> {
     let probe_ns = (1e9 / cfg.probe_hz) as u64;
     let down_ns = (cfg.down_after_ms * 1e6) as u64;
     let mut clock = ClockSync::default();
-    let mut pacer = Pacer::new(PaceParams::default());
-    if !cfg.pace {
-        pacer = Pacer::new(PaceParams { min_scale: 1.0, ..PaceParams::default() });
-    }
+    // without pacing the scale is held at 1: every channel at its configured rate
+    let mut pacer = Pacer::new(if cfg.pace { PaceParams::default() } else { PaceParams { min_scale: 1.0, ..PaceParams::default() } });
     let (mut scales, mut queues) = (histo(), histo());
     let mut rtts = histo();
     let (mut probes_sent, mut probes_answered, mut malformed, mut down_events) = (0u64, 0u64, 0u64, 0u64);
