@@ -11,6 +11,7 @@
 
 pub mod cyclictest;
 pub mod iox;
+pub mod link;
 pub mod median;
 pub mod procs;
 pub mod ros;

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 /// p50/p99/p99.9/max (and min, mean, count) of one measurement, µs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub n: u64,
     pub min: f64,

@@ -77,6 +77,8 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
     let force_pub = ipc.publisher::<ForceCommand>(&n.force())?;
     let answered = ipc.notifier(&n.force_event())?;
     let cmd_pub = ipc.publisher::<RobotCommand>(&n.robot_command())?;
+    // for a reader that waits instead of polling (the link's bridge)
+    let cmd_out = ipc.notifier(&n.robot_command_event())?;
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
@@ -165,6 +167,7 @@ pub fn run(cfg: TeleopdConfig, args: RunArgs) -> Result<i32> {
         }
         if send(&cmd_pub, out.command).is_ok() {
             published_cmd += 1;
+            let _ = cmd_out.notify();
         } else {
             send_errors += 1;
         }

@@ -14,11 +14,18 @@ pub type Svc = ipc::Service;
 pub type Pub<T> = Publisher<Svc, T, ()>;
 pub type Sub<T> = Subscriber<Svc, T, ()>;
 
-/// One process's iceoryx2 node for one stack.
-pub struct Ipc {
-    pub node: Node<Svc>,
+/// One process's iceoryx2 node for one stack, of service type `S`.
+pub struct IpcOf<S: Service> {
+    pub node: Node<S>,
     pub names: ServiceNames,
 }
+
+/// The node every process uses: its ports stay on the thread that made them.
+pub type Ipc = IpcOf<Svc>;
+/// A node whose ports may be shared between threads (iceoryx2's `ipc_threadsafe`: the same
+/// shared memory and events as `ipc`, its internals behind a mutex), so they talk to every other
+/// process's ports. For a publisher fed from a library's callback threads (the link's bridge).
+pub type IpcShared = IpcOf<ipc_threadsafe::Service>;
 
 fn err(what: &str, e: impl Debug) -> anyhow::Error {
     anyhow::anyhow!("iceoryx2: {what}: {e:?}")
@@ -34,7 +41,7 @@ pub fn iceoryx_config(cfg: &crate::IpcConfig) -> anyhow::Result<Config> {
     Ok(config)
 }
 
-impl Ipc {
+impl<S: Service> IpcOf<S> {
     /// Opens a node whose files carry this stack's prefix. Signal handling stays ours
     /// (`process::signals`), so iceoryx2 installs no handlers of its own.
     pub fn open(prefix: &str, node_name: &str) -> anyhow::Result<Self> {
@@ -49,7 +56,7 @@ impl Ipc {
             .name(&NodeName::new(node_name).map_err(|e| err("node name", e))?)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Svc>()
+            .create::<S>()
             .map_err(|e| err("create node", e))?;
         Ok(Self { node, names })
     }
@@ -57,7 +64,7 @@ impl Ipc {
     fn pubsub<T: Debug + ZeroCopySend + 'static>(
         &self,
         name: &str,
-    ) -> anyhow::Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>> {
+    ) -> anyhow::Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>> {
         let sn = ServiceName::new(name).map_err(|e| err("service name", e))?;
         self.node
             .service_builder(&sn)
@@ -73,15 +80,15 @@ impl Ipc {
             .map_err(|e| err(&format!("open service `{name}` (a peer built with another sample layout?)"), e))
     }
 
-    pub fn publisher<T: Debug + ZeroCopySend + 'static>(&self, name: &str) -> anyhow::Result<Pub<T>> {
+    pub fn publisher<T: Debug + ZeroCopySend + 'static>(&self, name: &str) -> anyhow::Result<Publisher<S, T, ()>> {
         self.pubsub::<T>(name)?.publisher_builder().create().map_err(|e| err(&format!("publisher `{name}`"), e))
     }
 
-    pub fn subscriber<T: Debug + ZeroCopySend + 'static>(&self, name: &str) -> anyhow::Result<Sub<T>> {
+    pub fn subscriber<T: Debug + ZeroCopySend + 'static>(&self, name: &str) -> anyhow::Result<Subscriber<S, T, ()>> {
         self.pubsub::<T>(name)?.subscriber_builder().create().map_err(|e| err(&format!("subscriber `{name}`"), e))
     }
 
-    fn event(&self, name: &str) -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<Svc>> {
+    fn event(&self, name: &str) -> anyhow::Result<iceoryx2::service::port_factory::event::PortFactory<S>> {
         let sn = ServiceName::new(name).map_err(|e| err("service name", e))?;
         self.node
             .service_builder(&sn)
@@ -93,18 +100,30 @@ impl Ipc {
             .map_err(|e| err(&format!("open event `{name}`"), e))
     }
 
-    pub fn notifier(&self, name: &str) -> anyhow::Result<Notifier<Svc>> {
+    pub fn notifier(&self, name: &str) -> anyhow::Result<Notifier<S>> {
         self.event(name)?.notifier_builder().create().map_err(|e| err(&format!("notifier `{name}`"), e))
     }
 
-    pub fn listener(&self, name: &str) -> anyhow::Result<Listener<Svc>> {
+    pub fn listener(&self, name: &str) -> anyhow::Result<Listener<S>> {
         self.event(name)?.listener_builder().create().map_err(|e| err(&format!("listener `{name}`"), e))
     }
 }
 
+/// Sleeps until `listener` has a notification or `timeout_ns` pass, and says whether it has one
+/// (the caller drains it with `try_wait`). ppoll on its socket: an hrtimer, where the socket's
+/// own receive timeout counts in jiffies and would overshoot a sub-millisecond budget.
+pub fn wait_readable(listener: &Listener<Svc>, timeout_ns: u64) -> bool {
+    // SAFETY: the descriptor stays open as long as the listener, which outlives this call.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
+    let ts = libc::timespec { tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t, tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) > 0 }
+}
+
 /// Publishes one sample by value (a 0.4 µs copy into shared memory, no allocation). Fails only
 /// when the shared memory is exhausted or corrupt.
-pub fn send<T: Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>, v: T) -> Result<(), String> {
+pub fn send<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(p: &Publisher<S, T, ()>, v: T) -> Result<(), String> {
     match p.loan_uninit() {
         Ok(s) => s.write_payload(v).send().map(|_| ()).map_err(|e| format!("{e:?}")),
         Err(e) => Err(format!("{e:?}")),

@@ -31,9 +31,19 @@ impl ServiceNames {
     pub fn robot_command(&self) -> String {
         self.name("robot_command")
     }
+    /// event: a new [`crate::RobotCommand`] is out (whoever publishes it notifies: teleopd, or
+    /// the robot station's bridge), so that a reader need not poll
+    pub fn robot_command_event(&self) -> String {
+        self.name("robot_command/event")
+    }
     /// [`crate::RobotFeedback`], latest value
     pub fn robot_feedback(&self) -> String {
         self.name("robot_feedback")
+    }
+    /// event: this tick's [`crate::RobotFeedback`] (and the truth and scan published with it) is
+    /// out (robot-proxy, or the operator station's bridge)
+    pub fn robot_feedback_event(&self) -> String {
+        self.name("robot_feedback/event")
     }
     /// [`crate::LinkStatus`], twice a second (teleop-link's bridge, when the stations are apart)
     pub fn link_status(&self) -> String {

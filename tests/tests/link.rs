@@ -438,3 +438,36 @@ fn the_demo_runs_the_two_stations_apart_over_a_delayed_lossy_link() {
         assert!(how.contains("network namespaces"), "as root each station has a namespace of its own: {how}");
     }
 }
+
+/// The latency harness's link phase (`teleop-latency --phases link`), end to end: raw Zenoh
+/// between the two sessions and the bridge pair are both timed, and each bridge sends as its
+/// publisher notifies (the command and feedback events), not only at its slots. No wall-clock
+/// bound: that is measured, in BENCHMARKS.md.
+#[test]
+fn the_latency_harness_times_the_bridge_pair_against_raw_zenoh() {
+    let dir = scratch_dir(&unique_prefix("linklat"));
+    let out = dir.join("latency.json");
+    let st = Command::new(bin("teleop-latency"))
+        .args(["--phases", "link", "--seconds", "2", "--warmup", "1", "--json"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success(), "teleop-latency --phases link failed");
+    let v = json(&out);
+    assert_eq!(v["errors"], serde_json::json!({}), "{}", v["errors"]);
+    let l = &v["link"];
+    for k in ["raw_zenoh_us", "bridge_pair_us"] {
+        let n = l[k]["n"].as_u64().unwrap();
+        // 2 s at 100 Hz; a few may be lost on a loaded machine
+        assert!(n > 150, "{k}: {n} round trips ({l})");
+        assert!(l[k]["p50"].as_f64().unwrap() > 0.0, "{k}: {l}");
+    }
+    assert!(l["ratios"]["bridge_over_raw_p99"].as_f64().unwrap().is_finite(), "{l}");
+    for side in ["operator", "robot"] {
+        let w = &l["sender_wakes"][side];
+        // each round trip's command (the feedback on the robot's side) wakes its bridge once
+        assert!(w["by_event"].as_u64().unwrap() > 100, "{side}'s bridge woke by the event: {w}");
+    }
+    assert!(l["resources"]["robot bridge"]["peak_rss_mib"].as_f64().unwrap() > 1.0, "{l}");
+}

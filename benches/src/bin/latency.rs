@@ -2,7 +2,7 @@
 //! transports on the same machine (BENCHMARKS.md explains the method).
 //!
 //! ```text
-//! teleop-latency [--seconds N] [--json FILE] [--rate-hz 1000] [--phases stack,raw,ros1,robot-sim,robot-ros1,jitter,view,same-tick]
+//! teleop-latency [--seconds N] [--json FILE] [--rate-hz 1000] [--phases stack,raw,ros1,robot-sim,robot-ros1,jitter,view,same-tick,link]
 //! teleop-latency --median-of RUN.json... [--json MEDIANS.json] [--markdown MEDIANS.md]
 //! ```
 //!
@@ -49,9 +49,15 @@ struct Cli {
     /// peak RSS), view (the jitter run twice, side by side: without the live view, and with it
     /// serving one page in headless Chromium and a client that stops reading; the view's CPU
     /// share and RSS), same-tick (the jitter run with the haptic tick's answer wait off and on,
-    /// then cyclictest: same-tick fraction, wait, jitter against cyclictest)
-    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter,same-tick")]
+    /// then cyclictest: same-tick fraction, wait, jitter against cyclictest), link (round
+    /// trips through the link's bridge pair on 127.0.0.1 against raw Zenoh between the same
+    /// sessions, and each bridge's CPU share and peak RSS)
+    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter,same-tick,link")]
     phases: Vec<String>,
+    /// rate of the link phase's round trips, Hz (below the bridges' 200 Hz, so that each
+    /// command finds its slot open)
+    #[arg(long, default_value_t = 100.0)]
+    link_hz: f64,
     /// discarded start of each round-trip phase, s
     #[arg(long, default_value_t = 1.0)]
     warmup: f64,
@@ -504,6 +510,144 @@ fn jitter_phase(cx: &mut Ctx, with_view: bool, haptic_extra: &[&str]) -> Result<
     })
 }
 
+/// The link's bridges (issue 25): round trips at `--link-hz` on 127.0.0.1, first raw Zenoh
+/// between the two stations' sessions (`teleop-link raw-zenoh`: the same QUIC and mutual TLS,
+/// keys, QoS and frame sizes, answered in Zenoh's callback), then through the bridge pair (a
+/// command published and notified on the operator station's iceoryx2 prefix, carried by both
+/// bridges, answered on the robot station's prefix by a feedback naming it, carried back). The
+/// bridges' CPU share and peak RSS are taken over the measured span.
+fn link_phase(cx: &mut Ctx) -> Result<Value> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use teleop_benches::link::{self, LinkPinger};
+    let cli = cx.cli;
+    let (po, pr) = (cx.prefix("lo"), cx.prefix("lr"));
+    let bin = procs::sibling("teleop-link")?;
+    let certs = cx.dir.join("link-certs");
+    let st = Command::new(&bin).args(["certs", "--out"]).arg(&certs).stdout(std::process::Stdio::null()).status()?;
+    if !st.success() {
+        bail!("teleop-link certs failed");
+    }
+    let key_prefix = format!("bench{}", std::process::id());
+    let config = |name: &str| -> Result<PathBuf> {
+        let p = cx.dir.join(name);
+        std::fs::write(&p, link::config_text(&certs, &key_prefix, link::udp_port_pair()?))?;
+        Ok(p)
+    };
+    let spawn = |name: &str, args: &[&str]| -> Result<Proc> {
+        let log = std::fs::File::create(cx.dir.join(format!("{}.log", name.replace(' ', "-"))))?;
+        let mut cmd = Command::new(&bin);
+        cmd.args(args).arg("--die-with-parent").stdout(log.try_clone()?).stderr(log);
+        Proc::spawn(name, &mut cmd)
+    };
+    let (hz, secs, warm) = (format!("{}", cli.link_hz), format!("{}", cli.seconds), cli.warmup.max(2.0));
+
+    let raw_cfg = config("link-raw.toml")?;
+    let raw_cfg = raw_cfg.to_str().unwrap_or_default();
+    let mut echo = spawn("raw zenoh echo", &["raw-zenoh", "--side", "robot", "--config", raw_cfg])?;
+    let raw_json = cx.dir.join("raw-zenoh.json");
+    let mut ping = spawn(
+        "raw zenoh ping",
+        &[
+            "raw-zenoh",
+            "--side",
+            "operator",
+            "--config",
+            raw_cfg,
+            "--hz",
+            &hz,
+            "--seconds",
+            &secs,
+            "--warmup",
+            &format!("{warm}"),
+            "--json",
+            raw_json.to_str().unwrap_or_default(),
+        ],
+    )?;
+    let code = ping.wait_exit(Duration::from_secs_f64(cli.seconds + warm + 30.0));
+    check_alive(&mut [&mut echo])?;
+    echo.stop();
+    if code != Some(0) {
+        ping.stop();
+        bail!("teleop-link raw-zenoh (operator) ended with {code:?}");
+    }
+    let raw: Value = serde_json::from_str(&std::fs::read_to_string(&raw_json)?)?;
+    let mut raw_ns: Vec<u64> = raw["rtt_ns"].as_array().map(|a| a.iter().filter_map(Value::as_u64).collect()).unwrap_or_default();
+    let raw_s = (Summary::from_ns(&mut raw_ns), raw["lost"].as_u64().unwrap_or(0));
+
+    let cfg = config("link-bridges.toml")?;
+    let cfg = cfg.to_str().unwrap_or_default();
+    let stats = |side: &str| cx.dir.join(format!("bridge-{side}.json"));
+    let (so, sr) = (stats("operator"), stats("robot"));
+    let mut robot = spawn("robot bridge", &["bridge", "--side", "robot", "--config", cfg, "--prefix", &pr, "--stats-json", sr.to_str().unwrap_or_default()])?;
+    let mut operator =
+        spawn("operator bridge", &["bridge", "--side", "operator", "--config", cfg, "--prefix", &po, "--stats-json", so.to_str().unwrap_or_default()])?;
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let echo = link::echo(pr.clone(), stop.clone());
+    let measured = (|| -> Result<_> {
+        let mut pinger = LinkPinger::open(&po)?;
+        let up = Instant::now() + Duration::from_secs(30);
+        while pinger.ping(Duration::from_millis(100)).is_none() {
+            check_alive(&mut [&mut robot, &mut operator])?;
+            if Instant::now() > up {
+                bail!("no round trip through the bridges within 30 s");
+            }
+        }
+        let period = (1e9 / cli.link_hz) as u64;
+        let start = now_ns();
+        let t_measure = start + (warm * 1e9) as u64;
+        let t_end = t_measure + (cli.seconds * 1e9) as u64;
+        let (mut next, mut rtt, mut lost) = (start, Vec::new(), 0u64);
+        let snap = |pid: u32| procs::cpu_ticks(pid).map(|t| (t, Instant::now()));
+        let mut t0 = None;
+        while now_ns() < t_end {
+            next += period;
+            rt::sleep_until(next);
+            let r = pinger.ping(Duration::from_millis(100));
+            if now_ns() < t_measure {
+                continue;
+            }
+            if t0.is_none() {
+                t0 = Some((snap(operator.pid()), snap(robot.pid())));
+            }
+            match r {
+                Some(v) => rtt.push(v),
+                None => lost += 1,
+            }
+        }
+        let t1 = (snap(operator.pid()), snap(robot.pid()));
+        let mut res = serde_json::Map::new();
+        for (name, pid, a, b) in [("operator bridge", operator.pid(), t0.and_then(|t| t.0), t1.0), ("robot bridge", robot.pid(), t0.and_then(|t| t.1), t1.1)] {
+            let cpu = match (a, b) {
+                (Some(a), Some(b)) => procs::cpu_percent(a, b),
+                _ => f64::NAN,
+            };
+            let hwm = procs::status_kib(pid, "VmHWM").map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN);
+            res.insert(name.into(), json!({ "cpu_percent_of_one_core": cpu, "peak_rss_mib": hwm }));
+        }
+        Ok(((Summary::from_ns(&mut rtt), lost), res))
+    })();
+    stop.store(true, Ordering::Relaxed);
+    let _ = echo.join();
+    check_alive(&mut [&mut robot, &mut operator])?;
+    operator.stop();
+    robot.stop();
+    let (bridged, res) = measured?;
+    let read = |p: &PathBuf| std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok()).unwrap_or(Value::Null);
+    let (sto, str_) = (read(&so), read(&sr));
+    let wakes = |v: &Value| json!({ "by_event": v["woken_by_event"], "by_timer": v["woken_by_timer"] });
+    Ok(json!({
+        "rate_hz": cli.link_hz,
+        "raw_zenoh_us": sj(&Some(raw_s)),
+        "bridge_pair_us": sj(&Some(bridged)),
+        "ratios": {
+            "bridge_over_raw_p50": ratio(bridged.0.p50, raw_s.0.p50),
+            "bridge_over_raw_p99": ratio(bridged.0.p99, raw_s.0.p99),
+        },
+        "resources": res,
+        "sender_wakes": { "operator": wakes(&sto), "robot": wakes(&str_) },
+    }))
+}
+
 fn row(name: &str, s: &Option<(Summary, u64)>, lost_label: &str) {
     match s {
         Some((s, lost)) => println!(
@@ -556,7 +700,7 @@ fn machine() -> Value {
 }
 
 fn harness(cli: &Cli) -> Result<()> {
-    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view", "same-tick"];
+    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view", "same-tick", "link"];
     for p in &cli.phases {
         if !known.contains(&p.as_str()) {
             bail!("unknown phase `{p}` (known: {})", known.join(", "));
@@ -578,6 +722,9 @@ fn harness(cli: &Cli) -> Result<()> {
     }
     if want("view") {
         procs::sibling("teleop-lab")?;
+    }
+    if want("link") {
+        procs::sibling("teleop-link")?;
     }
     let dir = std::env::temp_dir().join(format!("teleop-latency-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
@@ -709,6 +856,14 @@ fn harness(cli: &Cli) -> Result<()> {
             Err(e) => cx.fail("same-tick", e),
         }
     }
+    let mut link_out = Value::Null;
+    if want("link") {
+        println!("  the link: raw Zenoh, then the bridge pair, on 127.0.0.1 at {} Hz ...", cli.link_hz);
+        match link_phase(&mut cx) {
+            Ok(v) => link_out = v,
+            Err(e) => cx.fail("link", e),
+        }
+    }
     let load_after = procs::loadavg();
 
     println!();
@@ -782,6 +937,24 @@ fn harness(cli: &Cli) -> Result<()> {
             );
         }
     }
+    if !link_out.is_null() {
+        let s = |k: &str| serde_json::from_value::<Summary>(link_out[k].clone()).ok().map(|s| (s, link_out[k]["lost"].as_u64().unwrap_or(0)));
+        println!();
+        println!("  {:<34} {:>8} {:>9} {:>9} {:>9} {:>9}", format!("link round trip, {} Hz (us)", cli.link_hz), "n", "p50", "p99", "p99.9", "max");
+        row("raw Zenoh (QUIC, mTLS)", &s("raw_zenoh_us"), "lost ");
+        row("bridge pair (iceoryx2 both ends)", &s("bridge_pair_us"), "lost ");
+        let f = |k: &str| link_out["ratios"][k].as_f64().map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
+        println!("  bridge pair / raw Zenoh: p50 {}, p99 {} (target p99 <= 1.2)", f("bridge_over_raw_p50"), f("bridge_over_raw_p99"));
+        if let Value::Object(m) = &link_out["resources"] {
+            for (name, v) in m {
+                println!(
+                    "  {name:<16} CPU {:>6.2} %   peak RSS {:>7.1} MiB",
+                    v["cpu_percent_of_one_core"].as_f64().unwrap_or(f64::NAN),
+                    v["peak_rss_mib"].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
+    }
     for (k, v) in &cx.errors {
         println!("  ! {k}: {}", v.as_str().unwrap_or_default());
     }
@@ -816,7 +989,8 @@ fn harness(cli: &Cli) -> Result<()> {
             "resources_with": b.resources,
         })),
         "same_tick": same_tick,
-        "settings": { "seconds": cli.seconds, "rate_hz": cli.rate_hz, "rt_priority": cli.rt_priority, "ros1_peer": cli.ros1_peer, "warmup_s": cli.warmup, "phases": cli.phases },
+        "link": link_out,
+        "settings": { "seconds": cli.seconds, "rate_hz": cli.rate_hz, "link_hz": cli.link_hz, "rt_priority": cli.rt_priority, "ros1_peer": cli.ros1_peer, "warmup_s": cli.warmup, "phases": cli.phases },
         "machine": machine(),
         "load_average": { "before": load_before, "after": load_after },
         "errors": cx.errors,

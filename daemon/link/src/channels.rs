@@ -88,6 +88,16 @@ impl Channel {
         }
     }
 
+    /// The iceoryx2 event whose publisher notifies when a new sample is out, if the channel has
+    /// one: the bridge that sends it waits on it, and the bridge that receives it notifies it.
+    pub fn event(self, names: &ServiceNames) -> Option<String> {
+        match self {
+            Channel::RobotCommand => Some(names.robot_command_event()),
+            Channel::RobotFeedback => Some(names.robot_feedback_event()),
+            _ => None,
+        }
+    }
+
     /// The Zenoh key expression: `<key_prefix>/<channel>`; a clock probe also names the station
     /// that sent the ping, so each bridge answers only the other's.
     pub fn key(self, key_prefix: &str, pinger: Side) -> String {
@@ -119,5 +129,7 @@ mod tests {
         assert_eq!(Channel::RobotCommand.key("teleop", Side::Robot), "teleop/robot_command");
         assert_eq!(Channel::Ping.key("lab", Side::Operator), "lab/link/ping/operator");
         assert_eq!(Channel::Laser.service(&ServiceNames::new("t")), "t/laser");
+        assert_eq!(Channel::RobotFeedback.event(&ServiceNames::new("t")).as_deref(), Some("t/robot_feedback/event"));
+        assert_eq!(Channel::SimTruth.event(&ServiceNames::new("t")), None);
     }
 }

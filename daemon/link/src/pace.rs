@@ -168,8 +168,13 @@ impl Pacer {
     /// The period of a channel configured at `period_ns`, at the current scale, but never longer
     /// than `floor_ns`.
     pub fn period(&self, period_ns: u64, floor_ns: u64) -> u64 {
-        ((period_ns as f64 / self.scale) as u64).min(floor_ns.max(period_ns))
+        period(self.scale, period_ns, floor_ns)
     }
+}
+
+/// [`Pacer::period`] at `scale` (for a sender on another thread than the pacer's).
+pub fn period(scale: f64, period_ns: u64, floor_ns: u64) -> u64 {
+    ((period_ns as f64 / scale) as u64).min(floor_ns.max(period_ns))
 }
 
 #[cfg(test)]

@@ -5,7 +5,6 @@ use haptic_driver::answer::{self, AnswerPort, WaitMode};
 use haptic_driver::device::Reading;
 use haptic_driver::pipeline::Pipeline;
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::FileDescriptorBased;
 use shm_types::ipc::{send, Inbox, Svc};
 use shm_types::{DeviceStatus, ForceCommand, StylusState};
 
@@ -67,17 +66,9 @@ impl AnswerPort for Port<'_> {
         self.forces.poll(now_ns)
     }
 
-    /// ppoll on the listener's socket (an hrtimer: the socket's own receive timeout counts in
-    /// jiffies and would overshoot a sub-millisecond budget), then drain it without blocking.
     fn sleep(&mut self, timeout_ns: u64) {
         let Some(l) = self.answered else { return std::hint::spin_loop() };
-        // SAFETY: the descriptor stays open as long as the listener, which outlives this call.
-        let fd = unsafe { l.file_descriptor().native_handle() };
-        let mut pfd = libc::pollfd { fd, events: libc::POLLIN, revents: 0 };
-        let ts = libc::timespec { tv_sec: (timeout_ns / 1_000_000_000) as libc::time_t, tv_nsec: (timeout_ns % 1_000_000_000) as libc::c_long };
-        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
-        let n = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
-        if n > 0 {
+        if shm_types::ipc::wait_readable(l, timeout_ns) {
             let _ = l.try_wait(|_| {});
         }
     }

@@ -3,34 +3,37 @@
 //! with its arrival and published on the local iceoryx2 service of the same name. Clock probes
 //! go both ways all the time.
 //!
-//! One thread owns the iceoryx2 ports; Zenoh's callbacks only hand frames over a bounded queue
-//! (full: dropped and counted) and answer the other station's probes at once, so that the answer
-//! measures the link and not this loop.
+//! What arrives is judged and published from Zenoh's callback, at once: the inbound ports are
+//! iceoryx2's thread-safe kind, so no hand-over to another thread stands between a frame and its
+//! reader. The other station's probes are answered there too, so that the answer measures the
+//! link and not this loop. This loop keeps the clock (the answers to its own probes come over a
+//! bounded queue: full, dropped and counted) and the link's status; the sending half has a
+//! thread of its own ([`crate::outbound`]).
 
+use crate::outbound::{self, publisher, Carried, OutStats};
 use crate::session;
 use anyhow::{anyhow, Context, Result};
 use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender};
+use iceoryx2::port::notifier::Notifier;
 use serde::Serialize;
-use shm_types::ipc::{send, Ipc, Pub, Sample, Sub};
+use shm_types::ipc::{send, Ipc, IpcShared};
 use shm_types::{now_ns, IpcConfig, LaserScan, LinkStatus, RobotCommand, RobotFeedback, SimRoom, SimTruth, SimWorld};
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
-use teleop_link::accept::{Inlet, InletCounts, Refused, StampMut};
+use std::sync::{Arc, Mutex};
+use teleop_link::accept::{Inlet, InletCounts, Refused};
 use teleop_link::channels::{Channel, Side};
 use teleop_link::clock::ClockSync;
 use teleop_link::config::LinkConfig;
 use teleop_link::pace::{PaceParams, Pacer};
-use teleop_link::wire::{self, Header, Ping, Plain, Pong};
-use zenoh::pubsub::Publisher;
-use zenoh::qos::{CongestionControl, Priority, Reliability};
+use teleop_link::wire::{self, Header, Ping, Pong};
 use zenoh::Wait;
 
 /// Probes sent quickly at the start, before the probe rate takes over (Sapientia's framework
 /// takes 40 before its run).
 const STARTUP_PROBES: u64 = 40;
 const STARTUP_PROBE_PERIOD_NS: u64 = 20_000_000;
-/// frames waiting for the loop; more than this and Zenoh's thread drops the newest
+/// answers to our probes waiting for the loop; more than this and Zenoh's thread drops the newest
 const QUEUE: usize = 512;
 /// the link's status for the view, this often
 const STATUS_PERIOD_NS: u64 = 500_000_000;
@@ -80,13 +83,13 @@ pub struct Opts {
 
 /// This host's clock as the other station sees it.
 #[derive(Clone, Copy)]
-struct HostClock(i64);
+pub struct HostClock(i64);
 
 impl HostClock {
-    fn now(self) -> u64 {
+    pub fn now(self) -> u64 {
         self.to_host(now_ns())
     }
-    fn to_host(self, mono: u64) -> u64 {
+    pub fn to_host(self, mono: u64) -> u64 {
         (mono as i128 + self.0 as i128).max(0) as u64
     }
     fn to_mono(self, host: u64) -> u64 {
@@ -94,81 +97,18 @@ impl HostClock {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, Serialize)]
-pub struct OutCounts {
-    /// samples put onto the link
-    pub sent: u64,
-    /// newer local samples came before the channel's next slot: only the newest goes
-    pub thinned: u64,
-    pub put_errors: u64,
-    /// frame bytes put
-    pub bytes: u64,
-}
-
-/// A sample type the bridge carries: plain bytes on the wire, a header, a stamp to rewrite, an
-/// iceoryx2 payload.
-trait Carried: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend {}
-impl<T: Plain + Sample + StampMut + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend> Carried for T {}
-
-struct Out<T: Carried> {
-    channel: Channel,
-    sub: Sub<T>,
-    publisher: Publisher<'static>,
-    period_ns: u64,
-    /// the pacing never makes the period longer than this
-    floor_ns: u64,
-    next_due: u64,
-    pending: Option<T>,
-    frame: u64,
-    buf: Vec<u8>,
-    counts: OutCounts,
-}
-
-trait Outlet {
-    fn tick(&mut self, now_mono: u64, host: HostClock, pacer: &Pacer);
-    fn channel(&self) -> Channel;
-    fn counts(&self) -> OutCounts;
-}
-
-impl<T: Carried> Outlet for Out<T> {
-    fn tick(&mut self, now: u64, host: HostClock, pacer: &Pacer) {
-        while let Ok(Some(s)) = self.sub.receive() {
-            if self.pending.replace(*s).is_some() {
-                self.counts.thinned += 1;
-            }
-        }
-        if now < self.next_due {
-            return;
-        }
-        let Some(mut s) = self.pending.take() else { return };
-        self.next_due = now.max(self.next_due) + pacer.period(self.period_ns, self.floor_ns);
-        s.set_stamp(host.to_host(s.stamp_ns()));
-        self.frame += 1;
-        wire::encode(&mut self.buf, self.channel, host.to_host(now), self.frame, &s);
-        match self.publisher.put(self.buf.clone()).wait() {
-            Ok(()) => {
-                self.counts.sent += 1;
-                self.counts.bytes += self.buf.len() as u64;
-            }
-            Err(_) => self.counts.put_errors += 1,
-        }
-    }
-    fn channel(&self) -> Channel {
-        self.channel
-    }
-    fn counts(&self) -> OutCounts {
-        self.counts
-    }
-}
+type Shared = iceoryx2::service::ipc_threadsafe::Service;
 
 struct In<T: Carried> {
-    publisher: Pub<T>,
+    publisher: iceoryx2::port::publisher::Publisher<Shared, T, ()>,
+    /// told after each sample published, for a reader that waits (the channel's event, if any)
+    out: Option<Notifier<Shared>>,
     inlet: Inlet,
     ages: hdrhistogram::Histogram<u64>,
     last_refusal: Option<Refused>,
 }
 
-trait InletPort {
+trait InletPort: Send {
     fn take(&mut self, frame: &[u8], h: &Header, host: HostClock, clock: &ClockSync);
     fn counts(&self) -> InletCounts;
     fn ages(&self) -> &hdrhistogram::Histogram<u64>;
@@ -184,6 +124,8 @@ impl<T: Carried> InletPort for In<T> {
                 let _ = self.ages.record(age / 1000);
                 if send(&self.publisher, s).is_err() {
                     tracing::warn!("iceoryx2 refused a sample from the link");
+                } else if let Some(n) = &self.out {
+                    let _ = n.notify();
                 }
             }
             Err(r) => self.last_refusal = Some(r),
@@ -200,15 +142,18 @@ impl<T: Carried> InletPort for In<T> {
     }
 }
 
-enum Arrived {
-    Frame(Vec<u8>),
-    Pong { t4: u64, frame: Vec<u8> },
+/// The answer to one of this bridge's probes: when it came, the frame.
+struct Pong4 {
+    t4: u64,
+    frame: Vec<u8>,
 }
 
 /// Counted on Zenoh's threads.
 #[derive(Default)]
 struct CallbackCounts {
     queue_full: AtomicU64,
+    /// frames on a channel's key that are not that channel's
+    malformed: AtomicU64,
     bad_probes: AtomicU64,
     probes_answered: AtomicU64,
 }
@@ -225,13 +170,6 @@ pub struct ChannelStats {
     /// age on arrival (this station's clock minus the sender's stamp in it), ms
     pub age_ms_p50: f64,
     pub age_ms_p99: f64,
-}
-
-#[derive(Debug, Clone, Serialize)]
-pub struct OutStats {
-    pub channel: &'static str,
-    #[serde(flatten)]
-    pub counts: OutCounts,
 }
 
 /// What the bridge reports when it stops.
@@ -267,44 +205,16 @@ pub struct Stats {
     pub pace_decreases: u64,
     pub inbound: Vec<ChannelStats>,
     pub outbound: Vec<OutStats>,
+    /// the sending thread's wake-ups: by the main channel's event (a sample out), by a slot
+    /// or the poll
+    pub woken_by_event: u64,
+    pub woken_by_timer: u64,
 }
 
-/// `express`: sent at once in a datagram of its own (commands and probes); otherwise Zenoh may
-/// batch it with what else this tick puts (the robot's feedback, truth and scan share one).
-fn publisher(session: &zenoh::Session, key: String, best_effort: bool, express: bool) -> Result<Publisher<'static>> {
-    session
-        .declare_publisher(key.clone())
-        .congestion_control(CongestionControl::Drop)
-        .priority(Priority::RealTime)
-        .express(express)
-        .reliability(if best_effort { Reliability::BestEffort } else { Reliability::Reliable })
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher `{key}`: {e}"))
-}
-
-fn out<T: Carried>(ipc: &Ipc, session: &zenoh::Session, cfg: &LinkConfig, c: Channel, period_ns: u64) -> Result<Box<dyn Outlet>> {
-    let floor_ns = match c {
-        Channel::RobotCommand | Channel::RobotFeedback => (1e9 / cfg.min_hz) as u64,
-        Channel::SimTruth => (1e9 / cfg.min_truth_hz) as u64,
-        _ => u64::MAX,
-    };
-    Ok(Box::new(Out::<T> {
-        channel: c,
-        sub: ipc.subscriber::<T>(&c.service(&ipc.names))?,
-        publisher: publisher(session, c.key(&cfg.key_prefix, Side::Robot), c.best_effort(), c == Channel::RobotCommand)?,
-        period_ns,
-        floor_ns,
-        next_due: 0,
-        pending: None,
-        frame: 0,
-        buf: Vec::with_capacity(wire::HEADER + size_of::<T>()),
-        counts: OutCounts::default(),
-    }))
-}
-
-fn inp<T: Carried>(ipc: &Ipc, cfg: &LinkConfig, c: Channel) -> Result<Box<dyn InletPort>> {
+fn inp<T: Carried + Send>(ipc: &IpcShared, cfg: &LinkConfig, c: Channel) -> Result<Box<dyn InletPort>> {
     Ok(Box::new(In::<T> {
         publisher: ipc.publisher::<T>(&c.service(&ipc.names))?,
+        out: c.event(&ipc.names).map(|e| ipc.notifier(&e)).transpose()?,
         inlet: Inlet::new((cfg.max_age_ms * 1e6) as u64),
         ages: histo(),
         last_refusal: None,
@@ -355,54 +265,43 @@ pub fn run(o: Opts) -> Result<Stats> {
         return Ok(Stats::stopped_before_connecting(side));
     };
     let ipc = Ipc::open_cfg(&o.ipc, &format!("teleop-link-{}", side.name())).context("iceoryx2")?;
+    let ipc_in = IpcShared::open_cfg(&o.ipc, &format!("teleop-link-{}-in", side.name())).context("iceoryx2")?;
+    let ipc_in = &ipc_in;
 
-    let hz = |c: Channel| match c {
-        Channel::RobotCommand => cfg.command_hz,
-        Channel::RobotFeedback => cfg.feedback_hz,
-        Channel::SimTruth => cfg.truth_hz,
-        Channel::Laser => cfg.laser_hz,
-        // the world as it comes (slower than the feedback)
-        _ => cfg.feedback_hz,
-    };
-    let period = |c: Channel| (1e9 / hz(c)) as u64;
-    let mut outlets: Vec<Box<dyn Outlet>> = Vec::new();
-    for c in Channel::sent_by(side) {
-        outlets.push(match c {
-            Channel::RobotCommand => out::<RobotCommand>(&ipc, &session, cfg, c, period(c))?,
-            Channel::RobotFeedback => out::<RobotFeedback>(&ipc, &session, cfg, c, period(c))?,
-            Channel::Laser => out::<LaserScan>(&ipc, &session, cfg, c, period(c))?,
-            Channel::SimTruth => out::<SimTruth>(&ipc, &session, cfg, c, period(c))?,
-            Channel::SimWorld => out::<SimWorld>(&ipc, &session, cfg, c, period(c))?,
-            Channel::SimRoom => out::<SimRoom>(&ipc, &session, cfg, c, period(c))?,
-            Channel::Ping | Channel::Pong => unreachable!("not a sample channel"),
-        });
-    }
-    let mut inlets: HashMap<u16, Box<dyn InletPort>> = HashMap::new();
+    let mut inlets: HashMap<u16, Arc<Mutex<Box<dyn InletPort>>>> = HashMap::new();
     for c in Channel::sent_by(side.other()) {
         let port = match c {
-            Channel::RobotCommand => inp::<RobotCommand>(&ipc, cfg, c)?,
-            Channel::RobotFeedback => inp::<RobotFeedback>(&ipc, cfg, c)?,
-            Channel::Laser => inp::<LaserScan>(&ipc, cfg, c)?,
-            Channel::SimTruth => inp::<SimTruth>(&ipc, cfg, c)?,
-            Channel::SimWorld => inp::<SimWorld>(&ipc, cfg, c)?,
-            Channel::SimRoom => inp::<SimRoom>(&ipc, cfg, c)?,
+            Channel::RobotCommand => inp::<RobotCommand>(ipc_in, cfg, c)?,
+            Channel::RobotFeedback => inp::<RobotFeedback>(ipc_in, cfg, c)?,
+            Channel::Laser => inp::<LaserScan>(ipc_in, cfg, c)?,
+            Channel::SimTruth => inp::<SimTruth>(ipc_in, cfg, c)?,
+            Channel::SimWorld => inp::<SimWorld>(ipc_in, cfg, c)?,
+            Channel::SimRoom => inp::<SimRoom>(ipc_in, cfg, c)?,
             Channel::Ping | Channel::Pong => unreachable!("not a sample channel"),
         };
-        inlets.insert(c as u16, port);
+        inlets.insert(c as u16, Arc::new(Mutex::new(port)));
     }
 
-    let (tx, rx): (Sender<Arrived>, Receiver<Arrived>) = bounded(QUEUE);
+    let clock = Arc::new(Mutex::new(ClockSync::default()));
+    let (tx, rx): (Sender<Pong4>, Receiver<Pong4>) = bounded(QUEUE);
     let counts = Arc::new(CallbackCounts::default());
     let mut keep = Vec::new();
     for c in Channel::sent_by(side.other()) {
-        let (tx, counts) = (tx.clone(), counts.clone());
+        let (port, clock, counts) = (inlets[&(c as u16)].clone(), clock.clone(), counts.clone());
         let key = c.key(&cfg.key_prefix, Side::Robot);
         keep.push(
             session
                 .declare_subscriber(key.clone())
                 .callback(move |s| {
-                    if tx.try_send(Arrived::Frame(s.payload().to_bytes().into_owned())).is_err() {
-                        counts.queue_full.fetch_add(1, Ordering::Relaxed);
+                    let frame = s.payload().to_bytes();
+                    match wire::header(&frame) {
+                        Ok(h) if h.channel == c => {
+                            let clock = clock.lock().expect("clock lock");
+                            port.lock().expect("inlet lock").take(&frame, &h, host, &clock);
+                        }
+                        _ => {
+                            counts.malformed.fetch_add(1, Ordering::Relaxed);
+                        }
                     }
                 })
                 .wait()
@@ -444,7 +343,7 @@ pub fn run(o: Opts) -> Result<Stats> {
                 .declare_subscriber(key.clone())
                 .callback(move |s| {
                     let t4 = host.now();
-                    if tx.try_send(Arrived::Pong { t4, frame: s.payload().to_bytes().into_owned() }).is_err() {
+                    if tx.try_send(Pong4 { t4, frame: s.payload().to_bytes().into_owned() }).is_err() {
                         counts.queue_full.fetch_add(1, Ordering::Relaxed);
                     }
                 })
@@ -454,21 +353,21 @@ pub fn run(o: Opts) -> Result<Stats> {
     }
     drop(tx);
     let ping_out = publisher(&session, Channel::Ping.key(&cfg.key_prefix, side), true, true)?;
-
-    tracing::info!(side = side.name(), "bridge up: {} out, {} in", outlets.len(), inlets.len());
-    let start = now_ns();
-    let end = o.seconds.map(|s| start + (s * 1e9) as u64);
-    let tick_ns = outlets.iter().map(|o| period(o.channel())).min().unwrap_or(5_000_000);
-    let probe_ns = (1e9 / cfg.probe_hz) as u64;
-    let down_ns = (cfg.down_after_ms * 1e6) as u64;
-    let mut clock = ClockSync::default();
     // without pacing the scale is held at 1: every channel at its configured rate
     let mut pacer = Pacer::new(if cfg.pace { PaceParams::default() } else { PaceParams { min_scale: 1.0, ..PaceParams::default() } });
+    let sender = outbound::Sender::start(side, cfg, &o.ipc, &session, host, pacer.scale())?;
+
+    tracing::info!(side = side.name(), "bridge up: {} out, {} in", Channel::sent_by(side).count(), inlets.len());
+    let start = now_ns();
+    let end = o.seconds.map(|s| start + (s * 1e9) as u64);
+    let probe_ns = (1e9 / cfg.probe_hz) as u64;
+    let down_ns = (cfg.down_after_ms * 1e6) as u64;
+    let lock = || clock.lock().expect("clock lock");
     let (mut scales, mut queues) = (histo(), histo());
     let mut rtts = histo();
     let (mut probes_sent, mut probes_answered, mut malformed, mut down_events) = (0u64, 0u64, 0u64, 0u64);
     let mut probes_before_link = 0u64;
-    let (mut next_tick, mut next_probe) = (start, start);
+    let mut next_probe = start;
     let mut last_answer: Option<u64> = None;
     let mut down = true;
     let mut ping_buf = Vec::with_capacity(wire::HEADER + 8);
@@ -478,21 +377,19 @@ pub fn run(o: Opts) -> Result<Stats> {
     while !shm_types::process::stop_requested() && end.is_none_or(|e| now_ns() < e) {
         sd.watchdog();
         let now = now_ns();
-        if now >= next_tick {
-            for o in outlets.iter_mut() {
-                o.tick(now, host, &pacer);
-            }
-            next_tick = (next_tick + tick_ns).max(now);
-        }
         if now >= next_probe {
             let t1 = host.now();
-            clock.sent(t1);
+            let exchanges = {
+                let mut c = lock();
+                c.sent(t1);
+                c.exchanges
+            };
             wire::encode(&mut ping_buf, Channel::Ping, t1, probes_sent + 1, &Ping { t1 });
             if ping_out.put(ping_buf.clone()).wait().is_ok() {
                 probes_sent += 1;
                 recent.sent(t1);
             }
-            let period = if probes_sent < STARTUP_PROBES && clock.exchanges < STARTUP_PROBES { STARTUP_PROBE_PERIOD_NS } else { probe_ns };
+            let period = if probes_sent < STARTUP_PROBES && exchanges < STARTUP_PROBES { STARTUP_PROBE_PERIOD_NS } else { probe_ns };
             next_probe = now + period;
         }
         let quiet = last_answer.is_none_or(|t| now.saturating_sub(t) > down_ns);
@@ -503,7 +400,7 @@ pub fn run(o: Opts) -> Result<Stats> {
                 down_events += 1;
                 tracing::warn!(side = side.name(), "link down: no probe answered for {} ms", cfg.down_after_ms);
             } else {
-                tracing::info!(side = side.name(), "link up: offset {:.3} ms", clock.offset_ns().unwrap_or(0) as f64 * 1e-6);
+                tracing::info!(side = side.name(), "link up: offset {:.3} ms", lock().offset_ns().unwrap_or(0) as f64 * 1e-6);
             }
         }
         if now >= next_status {
@@ -511,17 +408,22 @@ pub fn run(o: Opts) -> Result<Stats> {
             status_seq += 1;
             let ms = |ns: u64| ns as f64 * 1e-6;
             // a probe counts as lost once twice the newest round trip (and 100 ms) have passed
-            let patience = 2 * last_rtt.max(clock.best_rtt_ns().unwrap_or(0)) + 100_000_000;
-            let refused = inlets.values().map(|p| p.counts().refused()).sum::<u64>() + malformed;
+            let (best_rtt, offset) = {
+                let c = lock();
+                (c.best_rtt_ns().unwrap_or(0), c.offset_ns().unwrap_or(0))
+            };
+            let patience = 2 * last_rtt.max(best_rtt) + 100_000_000;
+            let refused =
+                inlets.values().map(|p| p.lock().expect("inlet lock").counts().refused()).sum::<u64>() + malformed + counts.malformed.load(Ordering::Relaxed);
             let status = LinkStatus {
                 seq: status_seq,
                 stamp_ns: now,
                 up: !down as u32,
                 side: (side == Side::Robot) as u32,
                 rtt_ms: ms(last_rtt),
-                rtt_min_ms: ms(clock.best_rtt_ns().unwrap_or(0)),
+                rtt_min_ms: ms(best_rtt),
                 loss: recent.loss(host.now().saturating_sub(patience)),
-                offset_ms: clock.offset_ns().unwrap_or(0) as f64 * 1e-6,
+                offset_ms: offset as f64 * 1e-6,
                 pace_scale: pacer.scale(),
                 queue_ms: ms(pacer.queue_ns),
                 refused,
@@ -541,52 +443,47 @@ pub fn run(o: Opts) -> Result<Stats> {
                 "link"
             );
         }
-        let wake = next_tick.min(next_probe).min(next_status);
+        let wake = next_probe.min(next_status);
         let timeout = std::time::Duration::from_nanos(wake.saturating_sub(now_ns()));
         let first = match rx.recv_timeout(timeout) {
             Ok(a) => a,
             Err(RecvTimeoutError::Timeout) => continue,
             Err(RecvTimeoutError::Disconnected) => return Err(anyhow!("zenoh's callbacks are gone")),
         };
-        for a in std::iter::once(first).chain(rx.try_iter()) {
-            match a {
-                Arrived::Pong { t4, frame } => {
-                    let pong = wire::header(&frame).ok().filter(|h| h.channel == Channel::Pong).and_then(|h| wire::decode::<Pong>(&frame, &h).ok());
-                    if let Some(p) = pong {
-                        if let Ok(rtt) = clock.answered(p.t1, p.t2, p.t3, t4) {
-                            // loss counts from the first answer: before it the other side was
-                            // not yet listening
-                            if probes_answered == 0 {
-                                probes_before_link = probes_sent.saturating_sub(1);
-                            }
-                            probes_answered += 1;
-                            recent.answered(p.t1);
-                            last_rtt = rtt;
-                            last_answer = Some(host.to_mono(t4));
-                            let _ = rtts.record((rtt / 1000).max(1));
-                            pacer.answered(t4, p.t1, p.t2, clock.best_rtt_ns().unwrap_or(rtt));
-                            let _ = scales.record((pacer.scale() * 1e6) as u64);
-                            let _ = queues.record((pacer.queue_ns / 1000).max(1));
-                        }
-                    } else {
-                        malformed += 1;
+        for Pong4 { t4, frame } in std::iter::once(first).chain(rx.try_iter()) {
+            let pong = wire::header(&frame).ok().filter(|h| h.channel == Channel::Pong).and_then(|h| wire::decode::<Pong>(&frame, &h).ok());
+            if let Some(p) = pong {
+                let answered = {
+                    let mut c = lock();
+                    c.answered(p.t1, p.t2, p.t3, t4).map(|rtt| (rtt, c.best_rtt_ns().unwrap_or(rtt)))
+                };
+                if let Ok((rtt, best_rtt)) = answered {
+                    // loss counts from the first answer: before it the other side was
+                    // not yet listening
+                    if probes_answered == 0 {
+                        probes_before_link = probes_sent.saturating_sub(1);
                     }
+                    probes_answered += 1;
+                    recent.answered(p.t1);
+                    last_rtt = rtt;
+                    last_answer = Some(host.to_mono(t4));
+                    let _ = rtts.record((rtt / 1000).max(1));
+                    pacer.answered(t4, p.t1, p.t2, best_rtt);
+                    sender.shared().set_scale(pacer.scale());
+                    let _ = scales.record((pacer.scale() * 1e6) as u64);
+                    let _ = queues.record((pacer.queue_ns / 1000).max(1));
                 }
-                Arrived::Frame(frame) => match wire::header(&frame) {
-                    Ok(h) => match inlets.get_mut(&(h.channel as u16)) {
-                        Some(port) => port.take(&frame, &h, host, &clock),
-                        None => malformed += 1,
-                    },
-                    Err(_) => malformed += 1,
-                },
+            } else {
+                malformed += 1;
             }
         }
     }
     sd.stopping();
+    let sent = sender.stop()?;
     let seconds = (now_ns() - start) as f64 * 1e-9;
     let mut inbound = Vec::new();
     for c in Channel::sent_by(side.other()) {
-        let p = &inlets[&(c as u16)];
+        let p = inlets[&(c as u16)].lock().expect("inlet lock");
         if let Some(r) = p.last_refusal() {
             tracing::info!(side = side.name(), channel = c.name(), "last refusal: {r}");
         }
@@ -597,9 +494,9 @@ pub fn run(o: Opts) -> Result<Stats> {
             age_ms_p99: pct(p.ages(), 0.99).unwrap_or(0.0),
         });
     }
-    let outbound = outlets.iter().map(|o| OutStats { channel: o.channel().name(), counts: o.counts() }).collect();
     drop(keep);
     let _ = session.close().wait();
+    let clock = lock();
     Ok(Stats {
         side: side.name(),
         seconds,
@@ -615,7 +512,7 @@ pub fn run(o: Opts) -> Result<Stats> {
         probes_refused: clock.refused,
         answered_for_peer: counts.probes_answered.load(Ordering::Relaxed),
         bad_probes: counts.bad_probes.load(Ordering::Relaxed),
-        malformed,
+        malformed: malformed + counts.malformed.load(Ordering::Relaxed),
         queue_full: counts.queue_full.load(Ordering::Relaxed),
         down_events,
         pace_scale_p50: pct(&scales, 0.5).map(|v| v * 1e-3),
@@ -624,6 +521,8 @@ pub fn run(o: Opts) -> Result<Stats> {
         queue_ms_p99: pct(&queues, 0.99),
         pace_decreases: pacer.decreases,
         inbound,
-        outbound,
+        outbound: sent.outbound,
+        woken_by_event: sent.woken_by_event,
+        woken_by_timer: sent.woken_by_timer,
     })
 }

@@ -3,6 +3,8 @@
 
 mod bridge;
 mod certs;
+mod outbound;
+mod raw;
 mod relay;
 mod session;
 
@@ -79,6 +81,26 @@ enum Cmd {
         seconds: f64,
         #[arg(long)]
         stats_json: Option<PathBuf>,
+        #[arg(long, hide = true)]
+        die_with_parent: bool,
+    },
+    /// Raw Zenoh round trips between the two stations' sessions, no bridge (the latency
+    /// harness's floor): the robot's side echoes until SIGTERM, the operator's pings at `--hz`
+    /// and writes the round trips as JSON.
+    #[command(name = "raw-zenoh", hide = true)]
+    RawZenoh {
+        #[arg(long)]
+        side: SideArg,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 100.0)]
+        hz: f64,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 2.0)]
+        warmup: f64,
+        #[arg(long)]
+        json: Option<PathBuf>,
         #[arg(long, hide = true)]
         die_with_parent: bool,
     },
@@ -195,6 +217,27 @@ fn main() {
                     let end = shm_types::now_ns() + (seconds.max(0.0) * 1e9) as u64;
                     let stop = move || process::stop_requested() || shm_types::now_ns() >= end;
                     match relay::run(&pairs, p, seed, &stop).and_then(|s| write_json(stats_json.as_ref(), &s)) {
+                        Ok(()) => exit::OK,
+                        Err(e) => {
+                            eprintln!("teleop-link: {e:#}");
+                            exit::INTERNAL
+                        }
+                    }
+                }
+            }
+        }
+        Cmd::RawZenoh { side, config, hz, seconds, warmup, json, die_with_parent } => {
+            if die_with_parent {
+                process::die_with_parent();
+            }
+            match load(config.as_deref()).and_then(|(cfg, _)| cfg.validate().map(|_| cfg)) {
+                Err(e) => config_error(&e),
+                Ok(cfg) => {
+                    let r = match side {
+                        SideArg::Robot => raw::echo(&cfg, &process::stop_requested),
+                        SideArg::Operator => raw::ping(&cfg, hz, seconds, warmup).and_then(|r| write_json(json.as_ref(), &r)),
+                    };
+                    match r {
                         Ok(()) => exit::OK,
                         Err(e) => {
                             eprintln!("teleop-link: {e:#}");

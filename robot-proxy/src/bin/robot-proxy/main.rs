@@ -282,6 +282,8 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
     let n = ipc.names.clone();
     let mut commands = Inbox::<RobotCommand>::new(ipc.subscriber(&n.robot_command())?);
     let fb_pub = ipc.publisher::<RobotFeedback>(&n.robot_feedback())?;
+    // once per tick, after everything the tick published: a reader may wait instead of polling
+    let tick_out = ipc.notifier(&n.robot_feedback_event())?;
     // The simulator's ground truth, for the simulated operator and the task monitor; a real
     // robot has no such channel.
     let truth_pub = if simulated { Some(ipc.publisher::<SimTruth>(&n.sim_truth())?) } else { None };
@@ -361,6 +363,7 @@ fn run(ipc_cfg: &IpcConfig, cfg: &RobotConfig, seconds: Option<f64>, record: Opt
                 let _ = send(p, SimRoom { seq: seq / world_every + 1, stamp_ns: now, ..*r });
             }
         }
+        let _ = tick_out.notify();
         if let Some(r) = recorder.as_mut() {
             let (pose, collisions) = match &driver {
                 Driver::Sim(d) => (d.output().pose, d.output().events.collisions),
