@@ -120,3 +120,44 @@ impl LinkPinger {
         }
     }
 }
+
+/// The two stacks' publishers at their own rates, as teleopd and robot-proxy publish: a command
+/// every 1 ms (notified), and on the robot's station every 1/`robot_hz` s the feedback, the
+/// truth and, every tenth tick, a 682-beam scan (one notification after all of them), until
+/// `stop`. So the bridges carry what they carry in a run, at their configured rates.
+pub fn stations(operator: String, robot: String, robot_hz: f64, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<Result<()>> {
+    use shm_types::{LaserScan, SimTruth};
+    std::thread::spawn(move || {
+        let (op, rb) = (Ipc::open(&operator, "bench-link-teleopd")?, Ipc::open(&robot, "bench-link-proxy")?);
+        let cmd = op.publisher::<RobotCommand>(&op.names.robot_command())?;
+        let cmd_out = op.notifier(&op.names.robot_command_event())?;
+        let fb = rb.publisher::<RobotFeedback>(&rb.names.robot_feedback())?;
+        let truth = rb.publisher::<SimTruth>(&rb.names.sim_truth())?;
+        let laser = rb.publisher::<LaserScan>(&rb.names.laser())?;
+        let tick_out = rb.notifier(&rb.names.robot_feedback_event())?;
+        let mut scan = Box::new(LaserScan { beams: 682, angle_min: -2.09, angle_increment: 0.006_14, range_min: 0.02, range_max: 5.6, ..Default::default() });
+        scan.ranges[..682].fill(2.0);
+        let robot_every = ((1e3 / robot_hz).round() as u64).max(1);
+        let (start, mut k) = (now_ns(), 0u64);
+        while !stop.load(Ordering::Relaxed) {
+            k += 1;
+            shm_types::sleep_until(start + k * 1_000_000);
+            let now = now_ns();
+            let c = RobotCommand { seq: k, stamp_ns: now, status: MapperStatus::Running as u32, eta: [0.1, 0.0], q_s: [0.0, 0.3, 0.3], ..Default::default() };
+            if send(&cmd, c).is_ok() {
+                let _ = cmd_out.notify();
+            }
+            if k % robot_every == 0 {
+                let n = k / robot_every;
+                let _ = send(&fb, RobotFeedback { seq: n, stamp_ns: now, status: shm_types::driver_status::CONNECTED, command_seq: k, d: 1.5, ..Default::default() });
+                let _ = send(&truth, SimTruth { seq: n, stamp_ns: now, ..Default::default() });
+                if n % 10 == 0 {
+                    (scan.seq, scan.stamp_ns) = (n / 10, now);
+                    let _ = send(&laser, *scan);
+                }
+                let _ = tick_out.notify();
+            }
+        }
+        Ok(())
+    })
+}

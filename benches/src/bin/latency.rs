@@ -51,8 +51,9 @@ struct Cli {
     /// share and RSS), same-tick (the jitter run with the haptic tick's answer wait off and on,
     /// then cyclictest: same-tick fraction, wait, jitter against cyclictest), link (round
     /// trips through the link's bridge pair on 127.0.0.1 against raw Zenoh between the same
-    /// sessions, and each bridge's CPU share and peak RSS)
-    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter,same-tick,link")]
+    /// sessions), link-load (both bridges carrying what teleopd and robot-proxy publish at their
+    /// rates, for --seconds: each bridge's CPU share and peak RSS)
+    #[arg(long, value_delimiter = ',', default_value = "stack,raw,ros1,robot-sim,robot-ros1,jitter,same-tick,link,link-load")]
     phases: Vec<String>,
     /// rate of the link phase's round trips, Hz (below the bridges' 200 Hz, so that each
     /// command finds its slot open)
@@ -510,9 +511,81 @@ fn jitter_phase(cx: &mut Ctx, with_view: bool, haptic_extra: &[&str]) -> Result<
     })
 }
 
+/// The link's scratch files and processes: a lab's certificates, a configuration per use (a
+/// port pair of its own), the `teleop-link` children with their logs.
+struct LinkRig {
+    bin: PathBuf,
+    dir: PathBuf,
+    certs: PathBuf,
+    key_prefix: String,
+}
+
+impl LinkRig {
+    fn new(cx: &Ctx) -> Result<LinkRig> {
+        let bin = procs::sibling("teleop-link")?;
+        let certs = cx.dir.join("link-certs");
+        if !certs.join("ca.pem").exists() {
+            let st = Command::new(&bin).args(["certs", "--out"]).arg(&certs).stdout(std::process::Stdio::null()).status()?;
+            if !st.success() {
+                bail!("teleop-link certs failed");
+            }
+        }
+        Ok(LinkRig { bin, dir: cx.dir.clone(), certs, key_prefix: format!("bench{}", std::process::id()) })
+    }
+
+    fn config(&self, name: &str) -> Result<String> {
+        let p = self.dir.join(name);
+        std::fs::write(&p, teleop_benches::link::config_text(&self.certs, &self.key_prefix, teleop_benches::link::udp_port_pair()?))?;
+        Ok(p.display().to_string())
+    }
+
+    fn spawn(&self, name: &str, args: &[&str]) -> Result<Proc> {
+        let log = std::fs::File::create(self.dir.join(format!("{}.log", name.replace(' ', "-"))))?;
+        let mut cmd = Command::new(&self.bin);
+        cmd.args(args).arg("--die-with-parent").stdout(log.try_clone()?).stderr(log);
+        Proc::spawn(name, &mut cmd)
+    }
+
+    /// Both stations' bridges on prefixes `po` and `pr`: (operator, robot, their stats files).
+    fn bridges(&self, tag: &str, po: &str, pr: &str) -> Result<(Proc, Proc, PathBuf, PathBuf)> {
+        let cfg = self.config(&format!("link-{tag}.toml"))?;
+        let (so, sr) = (self.dir.join(format!("bridge-operator-{tag}.json")), self.dir.join(format!("bridge-robot-{tag}.json")));
+        let robot = self.spawn(&format!("robot bridge {tag}"), &["bridge", "--side", "robot", "--config", &cfg, "--prefix", pr, "--stats-json", &sr.display().to_string()])?;
+        let operator =
+            self.spawn(&format!("operator bridge {tag}"), &["bridge", "--side", "operator", "--config", &cfg, "--prefix", po, "--stats-json", &so.display().to_string()])?;
+        Ok((operator, robot, so, sr))
+    }
+}
+
+fn read_json(p: &std::path::Path) -> Value {
+    std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok()).unwrap_or(Value::Null)
+}
+
+/// CPU share over a span and peak RSS of each (name, pid), from two snapshots.
+struct CpuSpan(Vec<(&'static str, u32, Option<(u64, Instant)>)>);
+
+impl CpuSpan {
+    fn start(procs_: &[(&'static str, u32)]) -> CpuSpan {
+        CpuSpan(procs_.iter().map(|(n, pid)| (*n, *pid, procs::cpu_ticks(*pid).map(|t| (t, Instant::now())))).collect())
+    }
+    fn end(&self) -> serde_json::Map<String, Value> {
+        let mut res = serde_json::Map::new();
+        for (name, pid, a) in &self.0 {
+            let b = procs::cpu_ticks(*pid).map(|t| (t, Instant::now()));
+            let cpu = match (a, b) {
+                (Some(a), Some(b)) => procs::cpu_percent(*a, b),
+                _ => f64::NAN,
+            };
+            let hwm = procs::status_kib(*pid, "VmHWM").map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN);
+            res.insert((*name).into(), json!({ "cpu_percent_of_one_core": cpu, "peak_rss_mib": hwm }));
+        }
+        res
+    }
+}
+
 /// The link's bridges (issue 25): round trips at `--link-hz` on 127.0.0.1, first raw Zenoh
-/// between the two stations' sessions (`teleop-link raw-zenoh`: the same QUIC and mutual TLS,
-/// keys, QoS and frame sizes, answered in Zenoh's callback), then through the bridge pair (a
+/// between the two stations' sessions (`teleop-link raw-zenoh`, as Zenoh's own z_ping/z_pong:
+/// the same QUIC and mutual TLS, keys, QoS and frame sizes), then through the bridge pair (a
 /// command published and notified on the operator station's iceoryx2 prefix, carried by both
 /// bridges, answered on the robot station's prefix by a feedback naming it, carried back). The
 /// bridges' CPU share and peak RSS are taken over the measured span.
@@ -521,48 +594,14 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
     use teleop_benches::link::{self, LinkPinger};
     let cli = cx.cli;
     let (po, pr) = (cx.prefix("lo"), cx.prefix("lr"));
-    let bin = procs::sibling("teleop-link")?;
-    let certs = cx.dir.join("link-certs");
-    let st = Command::new(&bin).args(["certs", "--out"]).arg(&certs).stdout(std::process::Stdio::null()).status()?;
-    if !st.success() {
-        bail!("teleop-link certs failed");
-    }
-    let key_prefix = format!("bench{}", std::process::id());
-    let config = |name: &str| -> Result<PathBuf> {
-        let p = cx.dir.join(name);
-        std::fs::write(&p, link::config_text(&certs, &key_prefix, link::udp_port_pair()?))?;
-        Ok(p)
-    };
-    let spawn = |name: &str, args: &[&str]| -> Result<Proc> {
-        let log = std::fs::File::create(cx.dir.join(format!("{}.log", name.replace(' ', "-"))))?;
-        let mut cmd = Command::new(&bin);
-        cmd.args(args).arg("--die-with-parent").stdout(log.try_clone()?).stderr(log);
-        Proc::spawn(name, &mut cmd)
-    };
+    let rig = LinkRig::new(cx)?;
     let (hz, secs, warm) = (format!("{}", cli.link_hz), format!("{}", cli.seconds), cli.warmup.max(2.0));
 
-    let raw_cfg = config("link-raw.toml")?;
-    let raw_cfg = raw_cfg.to_str().unwrap_or_default();
-    let mut echo = spawn("raw zenoh echo", &["raw-zenoh", "--side", "robot", "--config", raw_cfg])?;
+    let raw_cfg = rig.config("link-raw.toml")?;
+    let mut echo = rig.spawn("raw zenoh echo", &["raw-zenoh", "--side", "robot", "--config", &raw_cfg])?;
     let raw_json = cx.dir.join("raw-zenoh.json");
-    let mut ping = spawn(
-        "raw zenoh ping",
-        &[
-            "raw-zenoh",
-            "--side",
-            "operator",
-            "--config",
-            raw_cfg,
-            "--hz",
-            &hz,
-            "--seconds",
-            &secs,
-            "--warmup",
-            &format!("{warm}"),
-            "--json",
-            raw_json.to_str().unwrap_or_default(),
-        ],
-    )?;
+    let rj = raw_json.display().to_string();
+    let mut ping = rig.spawn("raw zenoh ping", &["raw-zenoh", "--side", "operator", "--config", &raw_cfg, "--hz", &hz, "--seconds", &secs, "--warmup", &format!("{warm}"), "--json", &rj])?;
     let code = ping.wait_exit(Duration::from_secs_f64(cli.seconds + warm + 30.0));
     check_alive(&mut [&mut echo])?;
     echo.stop();
@@ -570,17 +609,11 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
         ping.stop();
         bail!("teleop-link raw-zenoh (operator) ended with {code:?}");
     }
-    let raw: Value = serde_json::from_str(&std::fs::read_to_string(&raw_json)?)?;
+    let raw = read_json(&raw_json);
     let mut raw_ns: Vec<u64> = raw["rtt_ns"].as_array().map(|a| a.iter().filter_map(Value::as_u64).collect()).unwrap_or_default();
     let raw_s = (Summary::from_ns(&mut raw_ns), raw["lost"].as_u64().unwrap_or(0));
 
-    let cfg = config("link-bridges.toml")?;
-    let cfg = cfg.to_str().unwrap_or_default();
-    let stats = |side: &str| cx.dir.join(format!("bridge-{side}.json"));
-    let (so, sr) = (stats("operator"), stats("robot"));
-    let mut robot = spawn("robot bridge", &["bridge", "--side", "robot", "--config", cfg, "--prefix", &pr, "--stats-json", sr.to_str().unwrap_or_default()])?;
-    let mut operator =
-        spawn("operator bridge", &["bridge", "--side", "operator", "--config", cfg, "--prefix", &po, "--stats-json", so.to_str().unwrap_or_default()])?;
+    let (mut operator, mut robot, so, sr) = rig.bridges("trips", &po, &pr)?;
     let stop = std::sync::Arc::new(AtomicBool::new(false));
     let echo = link::echo(pr.clone(), stop.clone());
     let measured = (|| -> Result<_> {
@@ -597,8 +630,7 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
         let t_measure = start + (warm * 1e9) as u64;
         let t_end = t_measure + (cli.seconds * 1e9) as u64;
         let (mut next, mut rtt, mut lost) = (start, Vec::new(), 0u64);
-        let snap = |pid: u32| procs::cpu_ticks(pid).map(|t| (t, Instant::now()));
-        let mut t0 = None;
+        let mut span = None;
         while now_ns() < t_end {
             next += period;
             rt::sleep_until(next);
@@ -606,25 +638,13 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
             if now_ns() < t_measure {
                 continue;
             }
-            if t0.is_none() {
-                t0 = Some((snap(operator.pid()), snap(robot.pid())));
-            }
+            span.get_or_insert_with(|| CpuSpan::start(&[("operator bridge", operator.pid()), ("robot bridge", robot.pid())]));
             match r {
                 Some(v) => rtt.push(v),
                 None => lost += 1,
             }
         }
-        let t1 = (snap(operator.pid()), snap(robot.pid()));
-        let mut res = serde_json::Map::new();
-        for (name, pid, a, b) in [("operator bridge", operator.pid(), t0.and_then(|t| t.0), t1.0), ("robot bridge", robot.pid(), t0.and_then(|t| t.1), t1.1)] {
-            let cpu = match (a, b) {
-                (Some(a), Some(b)) => procs::cpu_percent(a, b),
-                _ => f64::NAN,
-            };
-            let hwm = procs::status_kib(pid, "VmHWM").map(|k| k as f64 / 1024.0).unwrap_or(f64::NAN);
-            res.insert(name.into(), json!({ "cpu_percent_of_one_core": cpu, "peak_rss_mib": hwm }));
-        }
-        Ok(((Summary::from_ns(&mut rtt), lost), res))
+        Ok(((Summary::from_ns(&mut rtt), lost), span.map(|s| s.end()).unwrap_or_default()))
     })();
     stop.store(true, Ordering::Relaxed);
     let _ = echo.join();
@@ -632,8 +652,6 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
     operator.stop();
     robot.stop();
     let (bridged, res) = measured?;
-    let read = |p: &PathBuf| std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok()).unwrap_or(Value::Null);
-    let (sto, str_) = (read(&so), read(&sr));
     let wakes = |v: &Value| json!({ "by_event": v["woken_by_event"], "by_timer": v["woken_by_timer"] });
     Ok(json!({
         "rate_hz": cli.link_hz,
@@ -644,8 +662,41 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
             "bridge_over_raw_p99": ratio(bridged.0.p99, raw_s.0.p99),
         },
         "resources": res,
-        "sender_wakes": { "operator": wakes(&sto), "robot": wakes(&str_) },
+        "sender_wakes": { "operator": wakes(&read_json(&so)), "robot": wakes(&read_json(&sr)) },
     }))
+}
+
+/// The bridges' cost in a run (issue 25: at most 5 % of a core and 30 MiB each at 200 Hz): both
+/// carry what the stations publish at their own rates ([`teleop_benches::link::stations`]:
+/// teleopd's commands at 1 kHz, robot-proxy's feedback and truth at `robot.rate_hz`, 100 Hz,
+/// and its scans at 10 Hz) at the configured link rates, for `--seconds` after the warm-up.
+fn link_load_phase(cx: &mut Ctx) -> Result<Value> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let cli = cx.cli;
+    let (po, pr) = (cx.prefix("wo"), cx.prefix("wr"));
+    let rig = LinkRig::new(cx)?;
+    let (mut operator, mut robot, so, sr) = rig.bridges("load", &po, &pr)?;
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let robot_hz = 100.0;
+    let stations = teleop_benches::link::stations(po.clone(), pr.clone(), robot_hz, stop.clone());
+    std::thread::sleep(Duration::from_secs_f64(cli.warmup.max(3.0)));
+    let span = CpuSpan::start(&[("operator bridge", operator.pid()), ("robot bridge", robot.pid())]);
+    std::thread::sleep(Duration::from_secs_f64(cli.seconds));
+    let mut res = span.end();
+    stop.store(true, Ordering::Relaxed);
+    let _ = stations.join();
+    check_alive(&mut [&mut robot, &mut operator])?;
+    operator.stop();
+    robot.stop();
+    for (name, st) in [("operator bridge", read_json(&so)), ("robot bridge", read_json(&sr))] {
+        let sent: u64 = st["outbound"].as_array().map(|a| a.iter().filter_map(|c| c["sent"].as_u64()).sum()).unwrap_or(0);
+        if let Some(v) = res.get_mut(name) {
+            v["sent"] = json!(sent);
+            v["woken_by_event"] = st["woken_by_event"].clone();
+            v["woken_by_timer"] = st["woken_by_timer"].clone();
+        }
+    }
+    Ok(json!({ "robot_hz": robot_hz, "resources": res }))
 }
 
 fn row(name: &str, s: &Option<(Summary, u64)>, lost_label: &str) {
@@ -700,7 +751,7 @@ fn machine() -> Value {
 }
 
 fn harness(cli: &Cli) -> Result<()> {
-    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view", "same-tick", "link"];
+    let known = ["stack", "raw", "ros1", "robot-sim", "robot-ros1", "jitter", "view", "same-tick", "link", "link-load"];
     for p in &cli.phases {
         if !known.contains(&p.as_str()) {
             bail!("unknown phase `{p}` (known: {})", known.join(", "));
@@ -723,7 +774,7 @@ fn harness(cli: &Cli) -> Result<()> {
     if want("view") {
         procs::sibling("teleop-lab")?;
     }
-    if want("link") {
+    if want("link") || want("link-load") {
         procs::sibling("teleop-link")?;
     }
     let dir = std::env::temp_dir().join(format!("teleop-latency-{}", std::process::id()));
@@ -864,6 +915,14 @@ fn harness(cli: &Cli) -> Result<()> {
             Err(e) => cx.fail("link", e),
         }
     }
+    let mut link_load = Value::Null;
+    if want("link-load") {
+        println!("  the link's bridges carrying a run's channels at their rates ...");
+        match link_load_phase(&mut cx) {
+            Ok(v) => link_load = v,
+            Err(e) => cx.fail("link-load", e),
+        }
+    }
     let load_after = procs::loadavg();
 
     println!();
@@ -955,6 +1014,18 @@ fn harness(cli: &Cli) -> Result<()> {
             }
         }
     }
+    if let Value::Object(m) = &link_load["resources"] {
+        println!();
+        println!("  the bridges carrying a run's channels (commands 1 kHz, feedback and truth {} Hz, scans 10 Hz; targets <= 5 %, <= 30 MiB)", link_load["robot_hz"]);
+        for (name, v) in m {
+            println!(
+                "  {name:<16} CPU {:>6.2} %   peak RSS {:>7.1} MiB   sent {}",
+                v["cpu_percent_of_one_core"].as_f64().unwrap_or(f64::NAN),
+                v["peak_rss_mib"].as_f64().unwrap_or(f64::NAN),
+                v["sent"]
+            );
+        }
+    }
     for (k, v) in &cx.errors {
         println!("  ! {k}: {}", v.as_str().unwrap_or_default());
     }
@@ -990,6 +1061,7 @@ fn harness(cli: &Cli) -> Result<()> {
         })),
         "same_tick": same_tick,
         "link": link_out,
+        "link_load": link_load,
         "settings": { "seconds": cli.seconds, "rate_hz": cli.rate_hz, "link_hz": cli.link_hz, "rt_priority": cli.rt_priority, "ros1_peer": cli.ros1_peer, "warmup_s": cli.warmup, "phases": cli.phases },
         "machine": machine(),
         "load_average": { "before": load_before, "after": load_after },

@@ -101,6 +101,53 @@ impl ClockSync {
     }
 }
 
+/// The share of recent probes lost, for the view: the last [`RECENT`] probes sent, each marked
+/// when answered. Those sent before the first answer (the other station not yet listening) do
+/// not count, nor do those still on their way.
+#[derive(Debug, Clone)]
+pub struct ProbeLoss {
+    /// (t1, answered), oldest overwritten; t1 = 0: free
+    sent: [(u64, bool); RECENT],
+    next: usize,
+    first_answered: Option<u64>,
+}
+
+/// probes the loss counts over; at the bridges' 10 Hz, the last 5 s
+pub const RECENT: usize = 50;
+
+impl Default for ProbeLoss {
+    fn default() -> Self {
+        Self { sent: [(0, false); RECENT], next: 0, first_answered: None }
+    }
+}
+
+impl ProbeLoss {
+    pub fn sent(&mut self, t1: u64) {
+        self.sent[self.next] = (t1, false);
+        self.next = (self.next + 1) % RECENT;
+    }
+
+    pub fn answered(&mut self, t1: u64) {
+        if let Some(p) = self.sent.iter_mut().find(|p| p.0 == t1 && t1 != 0) {
+            p.1 = true;
+        }
+        self.first_answered.get_or_insert(t1);
+    }
+
+    /// Of the probes sent before `before` (the newer may still be on their way) and since the
+    /// first answer, the share not answered; 0 before any answer.
+    pub fn loss(&self, before: u64) -> f64 {
+        let Some(first) = self.first_answered else { return 0.0 };
+        let old = self.sent.iter().filter(|p| p.0 != 0 && p.0 < before && p.0 >= first);
+        let (n, lost) = old.fold((0u32, 0u32), |(n, l), p| (n + 1, l + !p.1 as u32));
+        if n == 0 {
+            0.0
+        } else {
+            lost as f64 / n as f64
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,5 +213,30 @@ mod tests {
         c.sent(5000);
         assert_eq!(c.answered(1000, 1001, 1002, 6000), Err(BadExchange::Unknown), "too long ago: its slot went to a newer ping");
         assert_eq!((c.exchanges, c.refused), (2, 5));
+    }
+
+    #[test]
+    fn the_loss_counts_the_recent_probes_answered_from_the_first_answer_on() {
+        let mut l = ProbeLoss::default();
+        for t in 1..=5 {
+            l.sent(t * MS); // the other station not there yet
+        }
+        assert_eq!(l.loss(u64::MAX), 0.0, "no answer yet: nothing known");
+        for t in 6..=25 {
+            l.sent(t * MS);
+            if t % 4 != 0 {
+                l.answered(t * MS);
+            }
+        }
+        // 6..=25: 20 probes, 5 of them (8, 12, 16, 20, 24) never answered; 1..=5 do not count
+        assert!((l.loss(u64::MAX) - 0.25).abs() < 1e-12, "{}", l.loss(u64::MAX));
+        // those sent from 24 on may still be on their way: 6..=23, 4 lost of 18
+        assert!((l.loss(24 * MS) - 4.0 / 18.0).abs() < 1e-12);
+        l.answered(999 * MS); // an answer to a probe long gone changes nothing
+        for t in 26..=(25 + RECENT as u64) {
+            l.sent(t * MS);
+            l.answered(t * MS);
+        }
+        assert_eq!(l.loss(u64::MAX), 0.0, "the lost ones left the window");
     }
 }

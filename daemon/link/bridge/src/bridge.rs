@@ -18,12 +18,12 @@ use iceoryx2::port::notifier::Notifier;
 use serde::Serialize;
 use shm_types::ipc::{send, Ipc, IpcShared};
 use shm_types::{now_ns, IpcConfig, LaserScan, LinkStatus, RobotCommand, RobotFeedback, SimRoom, SimTruth, SimWorld};
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use teleop_link::accept::{Inlet, InletCounts, Refused};
 use teleop_link::channels::{Channel, Side};
-use teleop_link::clock::ClockSync;
+use teleop_link::clock::{ClockSync, ProbeLoss};
 use teleop_link::config::LinkConfig;
 use teleop_link::pace::{PaceParams, Pacer};
 use teleop_link::wire::{self, Header, Ping, Pong};
@@ -37,40 +37,6 @@ const STARTUP_PROBE_PERIOD_NS: u64 = 20_000_000;
 const QUEUE: usize = 512;
 /// the link's status for the view, this often
 const STATUS_PERIOD_NS: u64 = 500_000_000;
-/// probes the status's loss counts over
-const RECENT_PROBES: usize = 50;
-
-/// The last probes sent (t1) and whether each was answered, for the loss the view shows; those
-/// sent before the first answer (the other station not yet there) do not count.
-struct RecentProbes(VecDeque<(u64, bool)>, Option<u64>);
-
-impl RecentProbes {
-    fn sent(&mut self, t1: u64) {
-        if self.0.len() == RECENT_PROBES {
-            self.0.pop_front();
-        }
-        self.0.push_back((t1, false));
-    }
-    fn answered(&mut self, t1: u64) {
-        if let Some(p) = self.0.iter_mut().find(|p| p.0 == t1) {
-            p.1 = true;
-        }
-        self.1.get_or_insert(t1);
-    }
-    /// Of the probes sent before `before` (the newer may still be on their way), the share not
-    /// answered.
-    fn loss(&self, before: u64) -> f64 {
-        let Some(first) = self.1 else { return 0.0 };
-        let old = self.0.iter().filter(|p| p.0 < before && p.0 >= first);
-        let (n, lost) = old.fold((0u32, 0u32), |(n, l), p| (n + 1, l + !p.1 as u32));
-        if n == 0 {
-            0.0
-        } else {
-            lost as f64 / n as f64
-        }
-    }
-}
-
 pub struct Opts {
     pub side: Side,
     pub cfg: LinkConfig,
@@ -372,7 +338,7 @@ pub fn run(o: Opts) -> Result<Stats> {
     let mut down = true;
     let mut ping_buf = Vec::with_capacity(wire::HEADER + 8);
     let status_out = ipc.publisher::<LinkStatus>(&ipc.names.link_status())?;
-    let (mut recent, mut next_status, mut status_seq, mut last_rtt) = (RecentProbes(VecDeque::with_capacity(RECENT_PROBES), None), start, 0u64, 0u64);
+    let (mut recent, mut next_status, mut status_seq, mut last_rtt) = (ProbeLoss::default(), start, 0u64, 0u64);
     let mut next_log = start + 5_000_000_000;
     while !shm_types::process::stop_requested() && end.is_none_or(|e| now_ns() < e) {
         sd.watchdog();
@@ -434,7 +400,8 @@ pub fn run(o: Opts) -> Result<Stats> {
         }
         if now >= next_log {
             next_log = now + 5_000_000_000;
-            tracing::info!(
+            // (debug: every test that runs a bridge would print it; the status has it for the view)
+            tracing::debug!(
                 side = side.name(),
                 rtt_ms = pct(&rtts, 0.5),
                 scale = pacer.scale(),

@@ -155,7 +155,17 @@ fn write_json(path: Option<&PathBuf>, v: &impl serde::Serialize) -> Result<()> {
     }
 }
 
+/// Zenoh's runtimes (receive, accept, transmit, network, application) all on one worker thread,
+/// unless the environment says otherwise: a bridge carries a few hundred small samples a second,
+/// and every hand-over between Zenoh's own threads costs a wake-up. Measured on 127.0.0.1
+/// (BENCHMARKS.md): raw Zenoh round trips halve, and each bridge's CPU share falls by a fifth.
+const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+
 fn main() {
+    // before anything could start a thread that reads the environment
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);
+    }
     let cli = Cli::parse();
     process::init_logging("teleop-link");
     process::install_signal_handlers();
