@@ -147,11 +147,14 @@ pub fn stations(operator: String, robot: String, robot_hz: f64, stop: Arc<Atomic
             if send(&cmd, c).is_ok() {
                 let _ = cmd_out.notify();
             }
-            if k % robot_every == 0 {
+            if k.is_multiple_of(robot_every) {
                 let n = k / robot_every;
-                let _ = send(&fb, RobotFeedback { seq: n, stamp_ns: now, status: shm_types::driver_status::CONNECTED, command_seq: k, d: 1.5, ..Default::default() });
+                let _ = send(
+                    &fb,
+                    RobotFeedback { seq: n, stamp_ns: now, status: shm_types::driver_status::CONNECTED, command_seq: k, d: 1.5, ..Default::default() },
+                );
                 let _ = send(&truth, SimTruth { seq: n, stamp_ns: now, ..Default::default() });
-                if n % 10 == 0 {
+                if n.is_multiple_of(10) {
                     (scan.seq, scan.stamp_ns) = (n / 10, now);
                     let _ = send(&laser, *scan);
                 }

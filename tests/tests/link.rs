@@ -428,6 +428,10 @@ fn the_demo_runs_the_two_stations_apart_over_a_delayed_lossy_link() {
     assert!(lost > 0.0 && lost < 0.05, "the relay dropped about 1 % each way: {lost}");
     let age = l["command_age_ms_p50"].as_f64().unwrap();
     assert!((45.0..300.0).contains(&age), "commands arrive about 50 ms old: {age}");
+    for side in ["pace_operator", "pace_robot"] {
+        let kb = l[side]["kbytes_per_s"].as_f64().unwrap();
+        assert!(kb > 1.0, "{side}: the bridge's bytes per second are reported ({kb})");
+    }
     // both stations' processes stopped cleanly, the bridges and the relay among them
     for p in ["robot-proxy", "teleopd", "haptic-driver", "link-robot", "link-operator", "relay"] {
         assert_eq!(s["processes"][p]["exit"], 0, "{p}: {s}");

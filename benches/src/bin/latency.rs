@@ -550,9 +550,14 @@ impl LinkRig {
     fn bridges(&self, tag: &str, po: &str, pr: &str) -> Result<(Proc, Proc, PathBuf, PathBuf)> {
         let cfg = self.config(&format!("link-{tag}.toml"))?;
         let (so, sr) = (self.dir.join(format!("bridge-operator-{tag}.json")), self.dir.join(format!("bridge-robot-{tag}.json")));
-        let robot = self.spawn(&format!("robot bridge {tag}"), &["bridge", "--side", "robot", "--config", &cfg, "--prefix", pr, "--stats-json", &sr.display().to_string()])?;
-        let operator =
-            self.spawn(&format!("operator bridge {tag}"), &["bridge", "--side", "operator", "--config", &cfg, "--prefix", po, "--stats-json", &so.display().to_string()])?;
+        let robot = self.spawn(
+            &format!("robot bridge {tag}"),
+            &["bridge", "--side", "robot", "--config", &cfg, "--prefix", pr, "--stats-json", &sr.display().to_string()],
+        )?;
+        let operator = self.spawn(
+            &format!("operator bridge {tag}"),
+            &["bridge", "--side", "operator", "--config", &cfg, "--prefix", po, "--stats-json", &so.display().to_string()],
+        )?;
         Ok((operator, robot, so, sr))
     }
 }
@@ -561,8 +566,11 @@ fn read_json(p: &std::path::Path) -> Value {
     std::fs::read_to_string(p).ok().and_then(|t| serde_json::from_str::<Value>(&t).ok()).unwrap_or(Value::Null)
 }
 
+/// A process's CPU ticks, and when they were read.
+type Snap = Option<(u64, Instant)>;
+
 /// CPU share over a span and peak RSS of each (name, pid), from two snapshots.
-struct CpuSpan(Vec<(&'static str, u32, Option<(u64, Instant)>)>);
+struct CpuSpan(Vec<(&'static str, u32, Snap)>);
 
 impl CpuSpan {
     fn start(procs_: &[(&'static str, u32)]) -> CpuSpan {
@@ -601,7 +609,10 @@ fn link_phase(cx: &mut Ctx) -> Result<Value> {
     let mut echo = rig.spawn("raw zenoh echo", &["raw-zenoh", "--side", "robot", "--config", &raw_cfg])?;
     let raw_json = cx.dir.join("raw-zenoh.json");
     let rj = raw_json.display().to_string();
-    let mut ping = rig.spawn("raw zenoh ping", &["raw-zenoh", "--side", "operator", "--config", &raw_cfg, "--hz", &hz, "--seconds", &secs, "--warmup", &format!("{warm}"), "--json", &rj])?;
+    let mut ping = rig.spawn(
+        "raw zenoh ping",
+        &["raw-zenoh", "--side", "operator", "--config", &raw_cfg, "--hz", &hz, "--seconds", &secs, "--warmup", &format!("{warm}"), "--json", &rj],
+    )?;
     let code = ping.wait_exit(Duration::from_secs_f64(cli.seconds + warm + 30.0));
     check_alive(&mut [&mut echo])?;
     echo.stop();
@@ -1016,7 +1027,10 @@ fn harness(cli: &Cli) -> Result<()> {
     }
     if let Value::Object(m) = &link_load["resources"] {
         println!();
-        println!("  the bridges carrying a run's channels (commands 1 kHz, feedback and truth {} Hz, scans 10 Hz; targets <= 5 %, <= 30 MiB)", link_load["robot_hz"]);
+        println!(
+            "  the bridges carrying a run's channels (commands 1 kHz, feedback and truth {} Hz, scans 10 Hz; targets <= 5 %, <= 30 MiB)",
+            link_load["robot_hz"]
+        );
         for (name, v) in m {
             println!(
                 "  {name:<16} CPU {:>6.2} %   peak RSS {:>7.1} MiB   sent {}",

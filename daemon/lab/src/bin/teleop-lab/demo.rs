@@ -795,9 +795,11 @@ fn print_summary(s: &Value) {
         );
         let pace = |side: &str, k: &str| 100.0 * l[side][k].as_f64().unwrap_or(f64::NAN);
         eprintln!(
-            "  link pacing     rate p50 {:.0} % (operator's) {:.0} % (robot's) of the configured; queue p99 {:.0} / {:.0} ms; feedback {:.1} ms old on arrival (p50)",
+            "  link pacing     rate p50 {:.0} % (operator's) {:.0} % (robot's) of the configured, {:.1} / {:.1} kB/s; queue p99 {:.0} / {:.0} ms; feedback {:.1} ms old on arrival (p50)",
             pace("pace_operator", "scale_p50"),
             pace("pace_robot", "scale_p50"),
+            l["pace_operator"]["kbytes_per_s"].as_f64().unwrap_or(f64::NAN),
+            l["pace_robot"]["kbytes_per_s"].as_f64().unwrap_or(f64::NAN),
             l["pace_operator"]["queue_ms_p99"].as_f64().unwrap_or(f64::NAN),
             l["pace_robot"]["queue_ms_p99"].as_f64().unwrap_or(f64::NAN),
             n("feedback_age_ms_p50"),

@@ -205,8 +205,11 @@ pub fn summary(operator: &Value, robot: &Value, relay: &Value, how: &str) -> Val
         }
     };
     let pace = |v: &Value| {
+        // what the bridge put onto the link, frames and their headers (not QUIC's or IP's)
+        let bytes: u64 = v["outbound"].as_array().map_or(0, |a| a.iter().filter_map(|c| c["bytes"].as_u64()).sum());
+        let secs = v["seconds"].as_f64().filter(|s| *s > 0.0);
         json!({ "scale_p50": v["pace_scale_p50"], "scale_min": v["pace_scale_min"], "queue_ms_p50": v["queue_ms_p50"],
-                "queue_ms_p99": v["queue_ms_p99"], "decreases": v["pace_decreases"] })
+                "queue_ms_p99": v["queue_ms_p99"], "decreases": v["pace_decreases"], "kbytes_per_s": secs.map(|s| bytes as f64 / s / 1e3) })
     };
     let fb = operator["inbound"].as_array().and_then(|a| a.iter().find(|c| c["channel"] == "robot_feedback")).cloned().unwrap_or(Value::Null);
     let cmd = robot["inbound"].as_array().and_then(|a| a.iter().find(|c| c["channel"] == "robot_command")).cloned().unwrap_or(Value::Null);
