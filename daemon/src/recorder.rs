@@ -16,7 +16,9 @@ use crate::mcap_out::{is_mcap, McapOut};
 use crossbeam_channel::{Receiver, TryRecvError};
 use shm_types::ipc::{Inbox, Ipc};
 use shm_types::offthread::{self, Companion, Lane};
-use shm_types::{ForceCommand, HapticStats, Invalid, IpcConfig, LaserScan, MapperStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
+use shm_types::{
+    ForceCommand, HapticStats, Invalid, IpcConfig, LaserScan, LinkStatus, MapperStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState,
+};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -184,6 +186,8 @@ struct Taps {
     laser: Inbox<LaserScan>,
     stats: Inbox<HapticStats>,
     world: Inbox<SimWorld>,
+    /// this station's bridge's view of the link (the stations apart)
+    link: Inbox<LinkStatus>,
     _ipc: Ipc,
 }
 
@@ -196,6 +200,7 @@ impl Taps {
             laser: Inbox::new(ipc.subscriber(&n.laser())?),
             stats: Inbox::new(ipc.subscriber(&n.haptic_stats())?),
             world: Inbox::new(ipc.subscriber(&n.sim_world())?),
+            link: Inbox::new(ipc.subscriber(&n.link_status())?),
             _ipc: ipc,
         })
     }
@@ -252,7 +257,7 @@ impl Companion for OnThread {
             let taps = self.taps.get_or_insert_with(|| match Taps::open(ipc) {
                 Ok(t) => Some(t),
                 Err(e) => {
-                    tracing::warn!("--record: cannot subscribe to sim/truth, sim/world, laser and haptic_stats ({e:#}); recording without them");
+                    tracing::warn!("--record: cannot subscribe to sim/truth, sim/world, laser, haptic_stats and link/status ({e:#}); recording without them");
                     None
                 }
             });
@@ -418,6 +423,9 @@ impl Recorder {
             r = r.and(m.write(&v));
         }
         if let Some(v) = t.world.poll(now) {
+            r = r.and(m.write(&v));
+        }
+        if let Some(v) = t.link.poll(now) {
             r = r.and(m.write(&v));
         }
         if let Err(e) = r {

@@ -1,6 +1,7 @@
 //! The samples as recordings carry them: one JSON object per sample, with a JSON schema per
 //! sample type, under one topic per service leaf (`stylus`, `force`, `robot_command`,
-//! `robot_feedback`, `haptic_stats`, `laser`, `sim/truth`, `sim/world`).
+//! `robot_feedback`, `haptic_stats`, `laser`, `sim/truth`, `sim/world`, and with the stations
+//! apart `link/status`).
 //!
 //! Each message is the sample's fields by name, preceded by `timestamp` = the sample's stamp as
 //! `{"sec", "nsec"}` (CLOCK_MONOTONIC: the same epoch as the recording's log times), the shape
@@ -10,7 +11,7 @@
 //! `null` and no unions, which is the subset Lichtblick parses.
 
 use crate::ipc::Sample;
-use crate::{ForceCommand, HapticStats, LaserScan, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
+use crate::{ForceCommand, HapticStats, LaserScan, LinkStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
 use serde::de::DeserializeOwned;
 use serde::ser::SerializeStruct;
 use serde::{Deserialize, Serialize, Serializer};
@@ -45,6 +46,7 @@ recorded! {
     RobotFeedback => "robot_feedback", "teleop.RobotFeedback";
     HapticStats => "haptic_stats", "teleop.HapticStats";
     SimTruth => "sim/truth", "teleop.SimTruth";
+    LinkStatus => "link/status", "teleop.LinkStatus";
 }
 
 impl Recorded for LaserScan {
@@ -64,7 +66,7 @@ impl Recorded for SimWorld {
 }
 
 /// Every topic a recording may hold.
-pub const TOPICS: [&str; 8] = [
+pub const TOPICS: [&str; 9] = [
     StylusState::TOPIC,
     ForceCommand::TOPIC,
     RobotCommand::TOPIC,
@@ -73,6 +75,7 @@ pub const TOPICS: [&str; 8] = [
     LaserScan::TOPIC,
     SimTruth::TOPIC,
     SimWorld::TOPIC,
+    LinkStatus::TOPIC,
 ];
 
 /// `{"sec", "nsec"}` of a stamp in ns.
@@ -308,6 +311,19 @@ mod tests {
         round_trip(scan);
         round_trip(LaserScan::default());
         round_trip(SimWorld { seq: 1, stamp_ns: 12, ..SimWorld::of_text("start = { x = 1.0, y = 2.0 }\n").unwrap() });
+        round_trip(LinkStatus {
+            seq: 2,
+            stamp_ns: 13,
+            up: 1,
+            rtt_ms: 301.5,
+            rtt_min_ms: 300.25,
+            loss: 0.02,
+            offset_ms: -1.5,
+            pace_scale: 0.5,
+            queue_ms: 12.0,
+            refused: 3,
+            ..Default::default()
+        });
     }
 
     #[test]

@@ -274,9 +274,10 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
 #[test]
 fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_it() {
     let dir = tmp("browser-link");
+    let record = dir.join("link.mcap");
     let mut cmd = Command::new(bin("teleopd"));
     cmd.args(["demo", "--seconds", "150", "--view", "127.0.0.1:0", "--prefix", &unique_prefix("viewlink")]);
-    cmd.args(["--link", "zenoh", "--rtt-ms", "400", "--jitter-ms", "20", "--loss", "0.01", "--link-loopback"]);
+    cmd.args(["--link", "zenoh", "--rtt-ms", "400", "--jitter-ms", "20", "--loss", "0.01", "--link-loopback", "--record"]).arg(&record);
     let mut demo = Lines::spawn(cmd, false);
     let mut seen = Vec::new();
     let url = demo.url(Duration::from_secs(90), &mut seen).unwrap_or_else(|| panic!("no view URL printed: {seen:?}"));
@@ -300,6 +301,31 @@ fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_
     demo.signal(libc::SIGINT);
     let st = demo.wait(Duration::from_secs(30)).expect("the demo stops on SIGINT");
     assert!(st.success(), "demo exited {st:?}: {:?}", demo.rest());
+
+    // The recording carries the link's status (PyPI's mcap reads it), and its replay shows it.
+    let (code, r) = pypi_read(&record);
+    assert_eq!(code, 0, "a complete file: {r}");
+    let l = &r["topics"]["link/status"];
+    assert!(l["count"].as_u64().unwrap_or(0) >= 4, "the link's status twice a second: {}", r["topics"]);
+    assert!(l["sample"]["rtt_ms"].is_number() && l["schema_encoding"] == "jsonschema", "{l}");
+    let mut view = Lines::spawn(
+        {
+            let mut c = Command::new(bin("teleopd"));
+            c.args(["view", "--listen", "127.0.0.1:0", "--replay"]).arg(&record);
+            c
+        },
+        true,
+    );
+    let mut seen = Vec::new();
+    let addr = addr_of(&view.url(Duration::from_secs(30), &mut seen).unwrap_or_else(|| panic!("{seen:?}")));
+    let mut ws = Ws::connect(addr).unwrap();
+    ws.send_text(r#"{"type":"hello"}"#).unwrap();
+    let f =
+        wait_for(Duration::from_secs(20), || ws.recv_type("frame", Duration::from_secs(2)).filter(|f| f["link"]["rtt_ms"].as_f64().is_some_and(|r| r > 300.0)))
+            .expect("a replayed frame shows the recorded link's round trip");
+    assert_eq!(f["link"]["side"], 0, "the operator station's bridge: {}", f["link"]);
+    view.signal(libc::SIGTERM);
+    let _ = view.wait(Duration::from_secs(10));
     std::fs::remove_dir_all(&dir).ok();
 }
 

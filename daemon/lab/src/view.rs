@@ -16,7 +16,7 @@ use robot_proxy::sim::world::{Shape, World};
 use serde_json::{json, Value};
 use shm_types::ipc::Sample;
 use shm_types::recorded::{self, Recorded};
-use shm_types::{driver_status, ForceCommand, HapticStats, LaserScan, MapperStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
+use shm_types::{driver_status, ForceCommand, HapticStats, LaserScan, LinkStatus, MapperStatus, RobotCommand, RobotFeedback, SimTruth, SimWorld, StylusState};
 use std::collections::{BTreeMap, VecDeque};
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
@@ -323,6 +323,8 @@ pub struct Recording {
     pub stats: Vec<HapticStats>,
     pub laser: Vec<Box<LaserScan>>,
     pub world: Vec<Box<SimWorld>>,
+    /// the operator station's bridge's view of the link, when the stations were apart
+    pub link: Vec<LinkStatus>,
     /// messages per topic in the file (before thinning)
     pub counts: BTreeMap<String, u64>,
     /// first and last log time, ns
@@ -402,6 +404,7 @@ impl Recording {
                 t if t == RobotFeedback::TOPIC => keep(&mut rec.fb, recorded::from_json(&m.data).map_err(bad)?, false),
                 t if t == SimTruth::TOPIC => keep(&mut rec.truth, recorded::from_json(&m.data).map_err(bad)?, false),
                 t if t == HapticStats::TOPIC => keep(&mut rec.stats, recorded::from_json(&m.data).map_err(bad)?, false),
+                t if t == LinkStatus::TOPIC => keep(&mut rec.link, recorded::from_json(&m.data).map_err(bad)?, false),
                 t if t == LaserScan::TOPIC => rec.laser.push(Box::new(recorded::from_json(&m.data).map_err(bad)?)),
                 t if t == SimWorld::TOPIC => {
                     let w: SimWorld = recorded::from_json(&m.data).map_err(bad)?;
@@ -440,6 +443,7 @@ impl Recording {
         sort(&mut rec.fb);
         sort(&mut rec.truth);
         sort(&mut rec.stats);
+        sort(&mut rec.link);
         rec.laser.sort_by_key(|s| s.stamp_ns);
         for t in &rec.truth {
             rec.clock.on_truth(t);
@@ -479,9 +483,9 @@ impl Recording {
             stats: last(&self.stats, t),
             clock: self.clock.at(truth.map_or(0.0, |s| s.t_sim)),
             first_running_cmd_ns: self.first_running_cmd_ns.filter(|t0| *t0 <= t),
-            // a recording is of one host's stack: nothing in flight to predict, no link
+            // (the commands in flight are not predicted in a replay)
             sent: VecDeque::new(),
-            link: None,
+            link: last(&self.link, t),
         }
     }
 

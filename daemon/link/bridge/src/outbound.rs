@@ -96,11 +96,14 @@ struct Out<T: Carried> {
 trait Outlet {
     /// Takes what was published since, keeping the newest; true if there was any.
     fn take_new(&mut self) -> bool;
-    /// Sends the newest if its slot is open.
-    fn send_due(&mut self, now: u64, host: HostClock, scale: f64);
+    /// Sends the newest if its slot is open, or opens within `early_ns` (the next slot stays
+    /// where it was due, so the rate holds); true if it sent.
+    fn send_due(&mut self, now: u64, host: HostClock, scale: f64, early_ns: u64) -> bool;
     /// When a sample held waits for its slot.
     fn waiting_until(&self) -> Option<u64>;
     fn next_due(&self) -> u64;
+    /// the time between two slots at the pacing's `scale`
+    fn slot_ns(&self, scale: f64) -> u64;
     fn stats(&self) -> OutStats;
 }
 
@@ -115,12 +118,15 @@ impl<T: Carried> Outlet for Out<T> {
         }
         any
     }
-    fn send_due(&mut self, now: u64, host: HostClock, scale: f64) {
-        if now < self.next_due {
-            return;
+    fn send_due(&mut self, now: u64, host: HostClock, scale: f64, early_ns: u64) -> bool {
+        if now + early_ns < self.next_due {
+            return false;
         }
-        let Some(mut s) = self.pending.take() else { return };
-        self.next_due = now.max(self.next_due) + teleop_link::pace::period(scale, self.period_ns, self.floor_ns);
+        let Some(mut s) = self.pending.take() else { return false };
+        // on the slots' grid while within a slot of it, so a sample sent a little early or late
+        // keeps the rate; after a pause, a slot from now
+        let slot = self.slot_ns(scale);
+        self.next_due = if now < self.next_due + slot { self.next_due + slot } else { now + slot };
         s.set_stamp(host.to_host(s.stamp_ns()));
         self.frame += 1;
         wire::encode(&mut self.buf, self.channel, host.to_host(now), self.frame, &s);
@@ -131,12 +137,16 @@ impl<T: Carried> Outlet for Out<T> {
             }
             Err(_) => self.counts.put_errors += 1,
         }
+        true
     }
     fn waiting_until(&self) -> Option<u64> {
         self.pending.is_some().then_some(self.next_due)
     }
     fn next_due(&self) -> u64 {
         self.next_due
+    }
+    fn slot_ns(&self, scale: f64) -> u64 {
+        teleop_link::pace::period(scale, self.period_ns, self.floor_ns)
     }
     fn stats(&self) -> OutStats {
         OutStats { channel: self.channel.name(), counts: self.counts }
@@ -264,21 +274,43 @@ fn send_loop(side: Side, mut outlets: Vec<Box<dyn Outlet>>, listener: Option<&Li
     // a sample of the main channel that came without a notification, when
     let mut unnotified: Option<u64> = None;
     let mut notified = false;
+    // between the last two samples of the main channel taken, ns
+    let (mut last_take, mut main_interval) = (None::<u64>, 0u64);
     while !sh.stop.load(Ordering::Relaxed) && !shm_types::process::stop_requested() {
         let now = now_ns();
         let scale = sh.scale();
+        let main_period = outlets.first().map_or(tick_ns, |o| o.slot_ns(scale));
+        let mut main_sent = false;
         for (i, o) in outlets.iter_mut().enumerate() {
-            if o.take_new() && i == 0 && !notified {
-                unnotified = Some(now);
+            if o.take_new() && i == 0 {
+                main_interval = last_take.map_or(0, |t| now.saturating_sub(t));
+                last_take = Some(now);
+                if !notified {
+                    unnotified = Some(now);
+                }
             }
-            o.send_due(now, host, scale);
+            // the others go with the main channel when their slot opens before its next one
+            // would: one wake-up for the feedback, the truth and the scan of a tick
+            let early = if i > 0 && main_sent { main_period } else { 0 };
+            main_sent |= o.send_due(now, host, scale, early) && i == 0;
         }
         notified = false;
         let poll = if listener.is_none() || unnotified.is_some_and(|t| now.saturating_sub(t) < UNNOTIFIED_NS) { tick_ns } else { SILENT_POLL_NS };
-        let mut wake = outlets.iter().filter_map(|o| o.waiting_until()).fold(now + poll, u64::min);
-        let main_open = outlets.first().is_some_and(|o| o.waiting_until().is_none() && now >= o.next_due());
+        let main = outlets.first();
+        let main_open = main.is_some_and(|o| o.waiting_until().is_none() && now >= o.next_due());
+        // A publisher clearly slower than the main channel's slots (robot-proxy at 100 Hz against
+        // 200 Hz) sends its next sample after the slot reopens: wait on its event right away.
+        // A faster one (teleopd at 1 kHz) would wake us for every sample: sleep until the slot.
+        let slower = 2 * main_interval > 3 * main_period && main.is_some_and(|o| o.waiting_until().is_none());
+        // While the main channel's next sample is awaited, the others wait up to one of its
+        // periods past their slot for it, and go with it.
+        let grace = if main_open || slower { main_period.min(main_interval) } else { 0 };
+        let mut wake = outlets.iter().skip(1).filter_map(|o| o.waiting_until()).map(|t| t + grace).fold(now + poll, u64::min);
+        if let Some(t) = main.and_then(|o| o.waiting_until()) {
+            wake = wake.min(t);
+        }
         match listener {
-            Some(l) if main_open => {
+            Some(l) if main_open || slower => {
                 if shm_types::ipc::wait_readable(l, wake.saturating_sub(now_ns())) {
                     by_event += 1;
                 } else {
@@ -286,7 +318,7 @@ fn send_loop(side: Side, mut outlets: Vec<Box<dyn Outlet>>, listener: Option<&Li
                 }
             }
             _ => {
-                if let Some(o) = outlets.first() {
+                if let Some(o) = main {
                     // the main channel's slot opens then: whatever is newest goes
                     wake = wake.min(o.next_due().max(now));
                 }
