@@ -43,6 +43,21 @@ fn pypi_read(path: &Path) -> (i32, serde_json::Value) {
     (out.status.code().unwrap_or(-1), v)
 }
 
+/// `teleopd view --replay FILE` started, and a client connected to it.
+fn replay(record: &Path) -> (Lines, Ws) {
+    let mut view = Lines::spawn(
+        {
+            let mut c = Command::new(bin("teleopd"));
+            c.args(["view", "--listen", "127.0.0.1:0", "--replay"]).arg(record);
+            c
+        },
+        true,
+    );
+    let mut seen = Vec::new();
+    let addr = addr_of(&view.url(Duration::from_secs(30), &mut seen).unwrap_or_else(|| panic!("{seen:?}")));
+    (view, Ws::connect(addr).unwrap())
+}
+
 /// A child whose stderr (or stdout) lines arrive on a channel.
 struct Lines {
     child: Child,
@@ -308,17 +323,7 @@ fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_
     let l = &r["topics"]["link/status"];
     assert!(l["count"].as_u64().unwrap_or(0) >= 4, "the link's status twice a second: {}", r["topics"]);
     assert!(l["sample"]["rtt_ms"].is_number() && l["schema_encoding"] == "jsonschema", "{l}");
-    let mut view = Lines::spawn(
-        {
-            let mut c = Command::new(bin("teleopd"));
-            c.args(["view", "--listen", "127.0.0.1:0", "--replay"]).arg(&record);
-            c
-        },
-        true,
-    );
-    let mut seen = Vec::new();
-    let addr = addr_of(&view.url(Duration::from_secs(30), &mut seen).unwrap_or_else(|| panic!("{seen:?}")));
-    let mut ws = Ws::connect(addr).unwrap();
+    let (mut view, mut ws) = replay(&record);
     ws.send_text(r#"{"type":"hello"}"#).unwrap();
     let f =
         wait_for(Duration::from_secs(20), || ws.recv_type("frame", Duration::from_secs(2)).filter(|f| f["link"]["rtt_ms"].as_f64().is_some_and(|r| r > 300.0)))
@@ -355,17 +360,7 @@ fn a_recording_opens_in_pypi_mcap_and_replays_with_pause_speed_and_seek() {
     assert!(rate > 500.0 && rate < 1050.0, "{rate}/s");
 
     // Replay: the world, the samples at the playhead, pause, seek and speed.
-    let mut view = Lines::spawn(
-        {
-            let mut c = Command::new(bin("teleopd"));
-            c.args(["view", "--listen", "127.0.0.1:0", "--replay"]).arg(&record);
-            c
-        },
-        true,
-    );
-    let mut seen = Vec::new();
-    let addr = addr_of(&view.url(Duration::from_secs(30), &mut seen).unwrap_or_else(|| panic!("{seen:?}")));
-    let mut ws = Ws::connect(addr).unwrap();
+    let (mut view, mut ws) = replay(&record);
     let scene = ws.recv_type("scene", Duration::from_secs(10)).unwrap();
     assert_eq!(scene["source"]["mode"], "replay");
     let t_of = |ws: &mut Ws| ws.recv_type("frame", Duration::from_secs(10)).map(|f| f["replay"]["t_s"].as_f64().unwrap()).unwrap();
