@@ -376,6 +376,9 @@ pub struct Presence {
     pos: [[f64; 3]; HISTORY],
     joints: [[f64; 3]; HISTORY],
     force: [[f64; 3]; HISTORY],
+    /// when each position was read, s (the sum of the ticks' `dt_s`)
+    time: [f64; HISTORY],
+    clock_s: f64,
     omni: OmniParams,
     arm: FreeArm,
     head: usize,
@@ -404,6 +407,8 @@ impl Presence {
             pos: [[0.0; 3]; HISTORY],
             joints: [[0.0; 3]; HISTORY],
             force: [[0.0; 3]; HISTORY],
+            time: [0.0; HISTORY],
+            clock_s: 0.0,
             omni: omni.clone(),
             arm: FreeArm::of(p),
             head: 0,
@@ -433,11 +438,17 @@ impl Presence {
         self.free_ticks = 0;
     }
 
-    /// One tick: the tip P_m (m), the force rendered over the last tick (N), whether the tip is
-    /// at a joint limit. Returns true on the tick the hand is found gone or back.
-    pub fn tick(&mut self, p_m: [f64; 3], joints: [f64; 3], last_force: [f64; 3], at_limit: bool, counters: &mut EngageCounters) -> bool {
+    /// One tick, `dt_s` after the last: the tip P_m (m), the force rendered over the last tick
+    /// (N), whether the tip is at a joint limit. Returns true on the tick the hand is found gone
+    /// or back.
+    pub fn tick(&mut self, p_m: [f64; 3], joints: [f64; 3], last_force: [f64; 3], at_limit: bool, dt_s: f64, counters: &mut EngageCounters) -> bool {
         if !p_m.iter().chain(&joints).chain(&last_force).all(|v| v.is_finite()) {
             counters.nonfinite += 1;
+            self.forget();
+            return false;
+        }
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            // no time between two readings: nothing to difference over
             self.forget();
             return false;
         }
@@ -446,8 +457,10 @@ impl Presence {
             let prev = self.back(0);
             self.force[prev] = last_force;
         }
+        self.clock_s += dt_s;
         self.pos[self.head] = p_m;
         self.joints[self.head] = joints;
+        self.time[self.head] = self.clock_s;
         self.head = (self.head + 1) % HISTORY;
         self.len = (self.len + 1).min(HISTORY);
         if !self.p.enabled {
@@ -457,14 +470,15 @@ impl Presence {
         if self.len < 2 * h + 1 {
             return false;
         }
-        let dt = h as f64 * self.tick_ms * 1e-3;
+        // differences over the times the positions were read (the ticks need not be even)
+        let (t0, t1, t2) = (self.time[self.back(2 * h)], self.time[self.back(h)], self.time[self.back(0)]);
         let (x1, x2) = (self.pos[self.back(h)], self.pos[self.back(0)]);
-        let speed = norm(std::array::from_fn(|i| (x2[i] - x1[i]) / dt));
+        let speed = norm(std::array::from_fn(|i| (x2[i] - x1[i]) / (t2 - t1)));
         // the arm alone over the window, in joint space (no J̇·q̇ to model): the mean force (its
         // ticks 1..2h, each force acting after its position), the weight, the joints' friction
         let (q0, q1, q2) = (self.joints[self.back(2 * h)], self.joints[self.back(h)], self.joints[self.back(0)]);
-        let qdd = Vector3::from_fn(|i, _| (q2[i] - 2.0 * q1[i] + q0[i]) / (dt * dt));
-        let qd = Vector3::from_fn(|i, _| (q2[i] - q0[i]) / (2.0 * dt));
+        let qdd = Vector3::from_fn(|i, _| 2.0 * ((q2[i] - q1[i]) / (t2 - t1) - (q1[i] - q0[i]) / (t1 - t0)) / (t2 - t0));
+        let qd = Vector3::from_fn(|i, _| (q2[i] - q0[i]) / (t2 - t0));
         let mut f = Vector3::zeros();
         for k in 1..=2 * h {
             f += Vector3::from(self.force[self.back(k)]) / (2 * h) as f64;
@@ -584,6 +598,9 @@ pub struct EngageInput {
     pub at_limit: bool,
     /// the foot pedal
     pub pedal: Pedal,
+    /// the time since the last tick's reading, s: a servo tick comes late now and then, and a
+    /// velocity or acceleration over the nominal period misreads the late step as motion
+    pub dt_s: f64,
 }
 
 /// The engagement state machine ([module docs](self)).
@@ -639,7 +656,7 @@ impl Engage {
     /// One tick; returns the new state.
     pub fn tick(&mut self, i: &EngageInput) -> Engagement {
         let docked = i.docked.is_some_and(|raw| self.inkwell.update(raw, &mut self.counters.switch_flaps));
-        self.presence.tick(i.p_m, i.joints, i.last_force, i.at_limit || docked, &mut self.counters);
+        self.presence.tick(i.p_m, i.joints, i.last_force, i.at_limit || docked, i.dt_s, &mut self.counters);
         let p = &self.params;
         // the pedal, debounced; a lost one is let go at once (and counted once per loss)
         let lost = i.pedal == Pedal::Lost;
@@ -707,7 +724,7 @@ mod tests {
         let o = omni();
         let near = |v: f64, [lo, hi]: [f64; 2]| v <= lo + 0.01 || v >= hi - 0.01;
         let at_limit = near(j[0], o.waist_limits) || near(j[1], o.shoulder_limits) || near(j[2], o.elbow_limits);
-        EngageInput { docked: None, buttons: 0, p_m, joints: j, last_force: [0.0; 3], at_limit, pedal: Pedal::None }
+        EngageInput { docked: None, buttons: 0, p_m, joints: j, last_force: [0.0; 3], at_limit, pedal: Pedal::None, dt_s: TICK_MS * 1e-3 }
     }
 
     fn engage() -> Engage {
@@ -775,6 +792,63 @@ mod tests {
             v += f[0] / 0.6 * 1e-3;
             p[0] += v * 1e-3;
             assert_eq!(e.tick(&EngageInput { last_force: f, ..input(p) }), Engagement::Engaged);
+        }
+    }
+
+    /// Servo ticks as a wall clock with absolute deadlines gives them on a loaded machine: every
+    /// few ticks one comes late by up to 0.9 ms, and the next catches up. Periods in s.
+    fn jittered_periods(n: usize, seed: u64) -> Vec<f64> {
+        let mut x = seed;
+        let mut late = 0.0;
+        (0..n)
+            .map(|_| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let r = (x >> 33) as f64 / (1u64 << 31) as f64;
+                let dt = 1.0 - late;
+                late = if r < 0.2 { 0.2 + 0.7 * (r / 0.2) } else { 0.0 };
+                (dt + late) * 1e-3
+            })
+            .collect()
+    }
+
+    #[test]
+    fn uneven_ticks_neither_refute_a_fall_nor_release_a_held_stylus() {
+        use crate::device::free::FreeStylus;
+        use crate::script::Hand;
+        for seed in 1..=20 {
+            let dts = jittered_periods(260, seed);
+            let mut e = engage();
+            for _ in 0..50 {
+                e.tick(&input([0.0; 3]));
+            }
+            // let go at neutral: the mock's free arm, stepped over the same uneven ticks
+            let q = joints_at([0.0; 3]);
+            let held = [q[0], q[1], q[2], 0.0, 0.0, 0.0];
+            let mut s = FreeStylus::new(omni());
+            s.step(0.0, 1e-3, held, Hand::Held, [0.0; 3]);
+            let mut t = 0.0;
+            let mut states = Vec::new();
+            for dt in &dts {
+                t += dt;
+                let p = kinematics::p_m(&omni(), &s.step(t, *dt, held, Hand::Released, [0.0; 3]).0);
+                states.push(e.tick(&EngageInput { dt_s: *dt, ..input(p) }));
+            }
+            let suspected = states.iter().position(|s| *s == Engagement::Checking).expect("the fall is suspected");
+            assert!(states[suspected..].iter().all(|s| *s != Engagement::Engaged), "seed {seed}: the fall was given back to the robot");
+            assert_eq!(e.state(), Engagement::Released, "seed {seed}");
+            assert_eq!(e.counters.refuted, 0, "seed {seed}");
+            // a hand of 0.5 kg pushed by 0.8 N, over the same ticks: held all along
+            let mut e = engage();
+            for _ in 0..50 {
+                e.tick(&input([0.0; 3]));
+            }
+            let (f, mut p, mut v) = ([0.8, 0.0, 0.0], [0.0; 3], 0.0);
+            for dt in &dts {
+                p[0] += v * dt + 0.5 * f[0] / 0.6 * dt * dt;
+                v += f[0] / 0.6 * dt;
+                assert_eq!(e.tick(&EngageInput { last_force: f, dt_s: *dt, ..input(p) }), Engagement::Engaged, "seed {seed}");
+            }
+            assert_eq!(e.counters.suspected, 0, "seed {seed}");
         }
     }
 

@@ -61,7 +61,8 @@ impl Pipeline {
         let p_m = kinematics::p_m(&self.omni, &r.joints);
         self.renderer.observe(now_ns, p_m);
         let buttons = self.debouncer.update(r.buttons);
-        if self.last_sample_ns.is_some_and(|t| now_ns.saturating_sub(t) as f64 * 1e-6 > STALL_MS) {
+        let dt_s = self.last_sample_ns.map_or(self.period_s, |t| now_ns.saturating_sub(t) as f64 * 1e-9);
+        if dt_s * 1e3 > STALL_MS {
             // a stall: the positions before it say nothing of the motion now
             self.engage.forget();
         }
@@ -77,6 +78,7 @@ impl Pipeline {
             last_force: self.renderer.output(),
             at_limit,
             pedal: self.pedal.as_ref().map_or(crate::engage::Pedal::None, |l| l.get()),
+            dt_s,
         };
         let engagement = if status == DeviceStatus::Ok { self.engage.tick(&input) } else { self.engage.state() };
         self.indicator.set(engagement);

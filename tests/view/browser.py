@@ -156,11 +156,13 @@ def main(url, out, mode=None):
         wait.until(lambda d: d.find_element(By.ID, "pc-energy").text.endswith(")"))
         for key in ("clock", "status", "hand", "xi-h", "force", "mode", "guard", "pc-damping", "pc-energy"):
             result[key] = driver.find_element(By.ID, key).text
-        # #xi-v and the stamp of the robot command it shows, every 100 ms for 3 s
+        # #xi-v and the stamp of the robot command it shows, every 100 ms for 3 s: read in one
+        # script turn, since two WebDriver calls may straddle a frame and pair a text with the
+        # next command's stamp
         xi = []
         for _ in range(30):
-            el = driver.find_element(By.ID, "xi-v")
-            xi.append([el.text, el.get_attribute("data-stamp-ns")])
+            xi.append(driver.execute_script("const e = document.getElementById('xi-v');"
+                                            "return [e.textContent, e.dataset.stampNs];"))
             time.sleep(0.1)
         result["xi_v"] = xi
         # screenshots until the robot has moved (the demo starts by driving to the table)
