@@ -19,6 +19,16 @@
 //! sees what was really rendered (after the renderer's bound and slew), so a damping cut by a
 //! bound is never counted as dissipated.
 //!
+//! What the damping bound leaves of the deficit comes off the contact force, through a gain β
+//! (choice, by measurement): the contact force is rendered as β·f_contact, β drops at once by
+//! the share of the contact's push along the motion that would give the deficit, and comes back
+//! at `contact_recovery_per_s` only (the prediction counts the gain it comes back to). At a
+//! near standstill the deficit is almost always beyond any damping (α·|v|² is nothing at mm/s),
+//! and a cut that returned on the next tick, as the plain controller's did, switched the force
+//! on and off with the sign of a noisy velocity: 2–3 N at 40 Hz, the ringing that remained. A
+//! gain that falls at once and returns slowly holds the force down steadily instead, along its
+//! own direction (the plain cut along the motion also turned it sideways).
+//!
 //! (choice) E is capped at `energy_cap_mj`: energy the hand stored in the port long ago (a firm
 //! press, the guidance damper's work through a long approach) is not kept as credit for a burst
 //! later. Clamping the credit only shrinks what the port may return, so passivity still holds.
@@ -52,6 +62,9 @@ pub struct PassivityParams {
     pub max_damping_n_s_per_m: f64,
     /// Cap on the energy the port may hold as credit, mJ.
     pub energy_cap_mj: f64,
+    /// How fast the contact gain β comes back after a cut, per s (0: no gain; the plain cut
+    /// along the motion, as before, for measuring the difference).
+    pub contact_recovery_per_s: f64,
 }
 
 /// (choice) The largest total damping (the guidance damper B plus α) the stack will render, N·s/m.
@@ -69,7 +82,9 @@ impl Default for PassivityParams {
         // (choice) α ≤ 6 N·s/m: with the guidance damper's 4 the total stays at the bound; 1 mJ
         // of credit is what a 3 N press stores in the contact's stylus stiffness (~1 kN/m:
         // ½·F²/k = 4.5 mJ at the bound, a quarter of that typical).
-        Self { controller: Controller::Tdpa, max_damping_n_s_per_m: 6.0, energy_cap_mj: 1.0 }
+        // β back at 0.5 per s, two seconds from none to all: measured against 0.25, 1, 2 and 5
+        // per s and the plain cut (docs/TASK.md, "The contact gain").
+        Self { controller: Controller::Tdpa, max_damping_n_s_per_m: 6.0, energy_cap_mj: 1.0, contact_recovery_per_s: 0.5 }
     }
 }
 
@@ -88,6 +103,12 @@ impl PassivityParams {
         }
         if !(self.energy_cap_mj.is_finite() && self.energy_cap_mj >= 0.0 && self.energy_cap_mj <= 100.0) {
             return Err(ConfigError::new(format!("{key_prefix}.energy_cap_mj"), format!("must be within 0..100 mJ (got {})", self.energy_cap_mj)));
+        }
+        if !(self.contact_recovery_per_s.is_finite() && self.contact_recovery_per_s >= 0.0 && self.contact_recovery_per_s <= 1000.0) {
+            return Err(ConfigError::new(
+                format!("{key_prefix}.contact_recovery_per_s"),
+                format!("must be within 0..1000 per s (0: the plain cut along the motion; got {})", self.contact_recovery_per_s),
+            ));
         }
         Ok(())
     }
@@ -121,6 +142,8 @@ pub struct PassivityState {
     pub damping: f64,
     /// the largest damping so far, N·s/m
     pub peak_damping: f64,
+    /// β: the share of the contact force the controller lets through (1: all of it)
+    pub contact_gain: f64,
 }
 
 /// Faster than this the stylus tip did not move but jumped, m/s (a hand peaks near 1.5 m/s); the
@@ -138,6 +161,8 @@ pub struct Passivity {
     cap_j: f64,
     /// the port force rendered last tick, N
     held: Vector3<f64>,
+    /// the share of the contact force the controller lets through (1: all of it)
+    beta: f64,
     last: Option<(u64, Vector3<f64>)>,
     state: PassivityState,
     counters: PassivityCounters,
@@ -146,7 +171,15 @@ pub struct Passivity {
 impl Passivity {
     pub fn new(params: PassivityParams) -> Self {
         let cap_j = params.energy_cap_mj * 1e-3;
-        Self { params, cap_j, held: Vector3::zeros(), last: None, state: PassivityState::default(), counters: PassivityCounters::default() }
+        Self {
+            params,
+            cap_j,
+            held: Vector3::zeros(),
+            beta: 1.0,
+            last: None,
+            state: PassivityState { contact_gain: 1.0, ..Default::default() },
+            counters: PassivityCounters::default(),
+        }
     }
 
     /// The observer, once per tick: the tip is at `p` (m) at `now_ns`.
@@ -178,8 +211,9 @@ impl Passivity {
     /// The controller: the force (N) to add to the port force `f_port` the renderer is about to
     /// render for `dt_s` while the stylus moves at `v` (m/s); `f_contact` is the contact share
     /// of `f_port`. First a damping −α·v, α ≤ `max_damping_n_s_per_m`; what that bound leaves
-    /// of the deficit comes off the contact force's own push along the motion (never more than
-    /// that push, so the cut cannot reverse the contact force into a new active one).
+    /// of the deficit comes off the contact force through the gain β (module docs), or with
+    /// `contact_recovery_per_s` = 0 off its push along the motion for this tick alone. Neither
+    /// takes more than the push, so the cut cannot reverse the contact force into an active one.
     pub fn control(&mut self, f_port: Vector3<f64>, f_contact: Vector3<f64>, v: Vector3<f64>, dt_s: f64) -> Vector3<f64> {
         let mut out = Vector3::zeros();
         if self.params.controller == Controller::Tdpa {
@@ -187,7 +221,14 @@ impl Passivity {
             if !(f_port.iter().chain(f_contact.iter()).chain(v.iter()).all(|c| c.is_finite()) && dt_s.is_finite() && dt_s > 0.0) {
                 self.counters.nonfinite += 1;
             } else {
+                let recover = self.params.contact_recovery_per_s;
+                // the gain may come back this far this tick, and the prediction counts it
+                let beta = if recover > 0.0 { (self.beta + recover * dt_s).min(1.0) } else { 1.0 };
+                let raw = f_contact;
+                let f_port = f_port - raw * (1.0 - beta);
+                let f_contact = raw * beta;
                 let predicted = self.state.energy_j - f_port.dot(&v) * dt_s;
+                let mut next_beta = beta;
                 if predicted < 0.0 && v2 >= MIN_SPEED * MIN_SPEED {
                     self.counters.active += 1;
                     let want = -predicted / (v2 * dt_s);
@@ -195,13 +236,27 @@ impl Passivity {
                     out = -v * alpha;
                     if want > alpha {
                         self.counters.saturated += 1;
-                        // the rest of the deficit, as a force along the motion, out of the push
-                        let speed = v2.sqrt();
-                        let u = v / speed;
-                        let rest = (want - alpha) * speed;
-                        out -= u * rest.min(f_contact.dot(&u).max(0.0));
+                        let push = f_contact.dot(&v);
+                        if recover > 0.0 {
+                            // the rest of the deficit off the contact force itself, along its
+                            // own direction, by the share of its push that gives it
+                            if push > 0.0 {
+                                next_beta = beta * (1.0 - ((want - alpha) * v2 / push).min(1.0));
+                            }
+                        } else {
+                            // the rest of the deficit, as a force along the motion, out of the push
+                            let speed = v2.sqrt();
+                            let u = v / speed;
+                            let rest = (want - alpha) * speed;
+                            out -= u * rest.min(f_contact.dot(&u).max(0.0));
+                        }
                     }
                 }
+                if recover > 0.0 {
+                    self.beta = next_beta;
+                    out -= raw * (1.0 - next_beta);
+                }
+                self.state.contact_gain = self.beta;
             }
         }
         // the damping part (the cut of the contact push is counted apart, as `saturated`)
@@ -267,7 +322,8 @@ mod tests {
 
     #[test]
     fn the_controller_takes_out_exactly_the_predicted_deficit_within_its_bound() {
-        let mut p = Passivity::new(PassivityParams::default());
+        // (the plain cut: along the motion, for this tick alone)
+        let mut p = Passivity::new(PassivityParams { contact_recovery_per_s: 0.0, ..Default::default() });
         let (x, v) = (Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.1, 0.0, 0.0));
         // no credit; a 0.5 N port force along a 0.1 m/s motion would give 50 µJ in 1 ms: α = 5
         let c = p.control(x * 0.5, x * 0.5, v, 1e-3);
@@ -288,6 +344,39 @@ mod tests {
         // off: never damps, and the observer still runs
         let mut off = Passivity::new(PassivityParams { controller: Controller::Off, ..Default::default() });
         assert_eq!(off.control(x * 3.0, x * 3.0, v, 1e-3), Vector3::zeros());
+    }
+
+    #[test]
+    fn the_contact_gain_falls_at_once_along_the_contact_and_comes_back_slowly() {
+        let mut p = Passivity::new(PassivityParams::default());
+        // a 3 N contact pushing up while the hand yields up and sideways at 14 mm/s, no credit
+        let (f, v, dt) = (Vector3::new(0.0, 0.0, 3.0), Vector3::new(0.01, 0.0, 0.01), 1e-3);
+        let c = p.control(f, f, v, dt);
+        // α = 6 takes 1.2 µJ of the 30 µJ the tick would give; the gain takes the rest: β = 0.04
+        let beta = 1.0 - (150.0 - 6.0) * 2e-4 / 0.03;
+        let cut = c + v * 6.0;
+        assert!(cut.x.abs() < 1e-12 && cut.y.abs() < 1e-12, "the cut is along the contact force, not the motion: {cut:?}");
+        assert!((cut.z + 3.0 * (1.0 - beta)).abs() < 1e-9, "{c:?}");
+        assert!((p.state().contact_gain - beta).abs() < 1e-12);
+        assert!(-(f + c).dot(&v) * dt >= -1e-15, "the tick ahead gives the hand nothing");
+        // the plain cut, for the difference: along the motion, so it pushes the hand sideways
+        let mut plain = Passivity::new(PassivityParams { contact_recovery_per_s: 0.0, ..Default::default() });
+        let c0 = plain.control(f, f, v, dt) + v * 6.0;
+        assert!(c0.x < -1.0, "{c0:?}");
+        // still: no deficit, and the gain comes back at 0.5 per s, not at once
+        for _ in 0..100 {
+            let c = p.control(f, f, Vector3::zeros(), dt);
+            assert!(c.z < -2.0, "{c:?}");
+        }
+        assert!((p.state().contact_gain - (beta + 0.05)).abs() < 1e-9, "{:?}", p.state());
+        for _ in 0..2000 {
+            p.control(f, f, Vector3::zeros(), dt);
+        }
+        assert_eq!(p.state().contact_gain, 1.0);
+        assert_eq!(p.control(f, f, Vector3::zeros(), dt), Vector3::zeros());
+        // the plain controller lets the contact back on the next tick
+        assert_eq!(plain.control(f, f, Vector3::zeros(), dt), Vector3::zeros());
+        assert_eq!(plain.state().contact_gain, 1.0);
     }
 
     #[test]
@@ -326,6 +415,8 @@ mod tests {
         assert!(PassivityParams { max_damping_n_s_per_m: 10.0, ..ok.clone() }.validate("haptic.passivity", 0.0).is_ok());
         let e = PassivityParams { energy_cap_mj: f64::NAN, ..ok.clone() }.validate("haptic.passivity", 4.0).unwrap_err();
         assert_eq!(e.key, "haptic.passivity.energy_cap_mj");
+        let e = PassivityParams { contact_recovery_per_s: -1.0, ..ok.clone() }.validate("haptic.passivity", 4.0).unwrap_err();
+        assert_eq!(e.key, "haptic.passivity.contact_recovery_per_s");
         let p: PassivityParams = toml::from_str("controller = \"off\"").unwrap();
         assert_eq!(p.controller, Controller::Off);
         assert!(toml::from_str::<PassivityParams>("controller = \"mmt\"").is_err());

@@ -168,3 +168,37 @@ fn the_field_bound_takes_the_ringing_out_of_the_detent() {
     }
     assert!(rang > 0, "no run rang against the detent without the bound: the test shows nothing");
 }
+
+/// The controller's own chatter (docs/SPEC.md §5.1, "contact gain"): runs of the population
+/// (report seed 1) whose S2 force on the default world rang with the plain cut, which took the
+/// contact force off for one tick whenever the noisy velocity pointed along it. With the contact
+/// gain (the default) the first two hold under the goal of 1 %, and the one that rang most rings
+/// a fifth as much (other runs keep 1–2.5 %; docs/TASK.md, "The contact gain"); the port's
+/// worst energy stays within the 5 mJ the detent test allows.
+#[test]
+fn the_contact_gain_takes_the_chatter_out_of_the_passivity_controller() {
+    for (i, k, under_goal) in [(0, 0, true), (1, 0, true), (1, 3, false)] {
+        let run = |recovery: f64| {
+            task(Case::S2, &format!("operator {i} run {k}, recovery {recovery}"), |s| {
+                s.haptic.passivity.contact_recovery_per_s = recovery;
+                s.operator = teleop_lab::evaluation::operator(&s.operator(), 1, i, k);
+            })
+            .feel
+        };
+        let (plain, gain) = (run(0.0), run(StackConfig::default().haptic.passivity.contact_recovery_per_s));
+        eprintln!(
+            "S2, operator {i} run {k}: ringing {:.1} % → {:.1} % of contact, |F| ≥ 3 N {:.1} % → {:.1} %, worst port energy {:.2} → {:.2} mJ",
+            100.0 * plain.ringing_share,
+            100.0 * gain.ringing_share,
+            100.0 * plain.strong_share,
+            100.0 * gain.strong_share,
+            plain.worst_energy_mj,
+            gain.worst_energy_mj
+        );
+        assert!(plain.ringing_share > 0.01, "operator {i} run {k} no longer rings with the plain cut: the test shows nothing: {plain:?}");
+        assert!(gain.ringing_share * 4.0 < plain.ringing_share && gain.worst_energy_mj > -5.0, "operator {i} run {k}: {plain:?} → {gain:?}");
+        if under_goal {
+            assert!(gain.ringing_share < 0.01, "operator {i} run {k}: {plain:?} → {gain:?}");
+        }
+    }
+}
