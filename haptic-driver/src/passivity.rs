@@ -161,8 +161,6 @@ pub struct Passivity {
     cap_j: f64,
     /// the port force rendered last tick, N
     held: Vector3<f64>,
-    /// the share of the contact force the controller lets through (1: all of it)
-    beta: f64,
     last: Option<(u64, Vector3<f64>)>,
     state: PassivityState,
     counters: PassivityCounters,
@@ -175,7 +173,6 @@ impl Passivity {
             params,
             cap_j,
             held: Vector3::zeros(),
-            beta: 1.0,
             last: None,
             state: PassivityState { contact_gain: 1.0, ..Default::default() },
             counters: PassivityCounters::default(),
@@ -223,7 +220,7 @@ impl Passivity {
             } else {
                 let recover = self.params.contact_recovery_per_s;
                 // the gain may come back this far this tick, and the prediction counts it
-                let beta = if recover > 0.0 { (self.beta + recover * dt_s).min(1.0) } else { 1.0 };
+                let beta = if recover > 0.0 { (self.state.contact_gain + recover * dt_s).min(1.0) } else { 1.0 };
                 let raw = f_contact;
                 let f_port = f_port - raw * (1.0 - beta);
                 let f_contact = raw * beta;
@@ -253,10 +250,9 @@ impl Passivity {
                     }
                 }
                 if recover > 0.0 {
-                    self.beta = next_beta;
                     out -= raw * (1.0 - next_beta);
                 }
-                self.state.contact_gain = self.beta;
+                self.state.contact_gain = next_beta;
             }
         }
         // the damping part (the cut of the contact push is counted apart, as `saturated`)

@@ -137,6 +137,16 @@ fn contact_holds_still_on_the_passive_channel_and_rings_without_it() {
     }
 }
 
+/// The feel of run `k` of the population's operator `i` (report seed 1) through S2's task on the
+/// default world, with `tweak` applied.
+fn population_s2(i: u64, k: u64, what: &str, tweak: impl FnOnce(&mut StackConfig)) -> haptic_driver::feel::FeelReport {
+    task(Case::S2, &format!("operator {i} run {k}, {what}"), |s| {
+        tweak(s);
+        s.operator = teleop_lab::evaluation::operator(&s.operator(), 1, i, k);
+    })
+    .feel
+}
+
 /// The detent near the table (`teleop_core::feedback::FieldBound`): operators of the population
 /// (report seed 1) who hold the stylus against it through a long reach. Passive contact alone,
 /// S2's force rings there; with the field bound it holds still.
@@ -145,13 +155,7 @@ fn the_field_bound_takes_the_ringing_out_of_the_detent() {
     // runs of the population; those that ring without the bound must hold still with it
     let mut rang = 0;
     for (i, k) in [(1, 0), (2, 0), (0, 0), (1, 1)] {
-        let run = |field: f64| {
-            task(Case::S2, &format!("operator {i} run {k}, field {field}"), |s| {
-                s.mapping.feedback.field_stiffness_n_per_m = field;
-                s.operator = teleop_lab::evaluation::operator(&s.operator(), 1, i, k);
-            })
-            .feel
-        };
+        let run = |field: f64| population_s2(i, k, &format!("field {field}"), |s| s.mapping.feedback.field_stiffness_n_per_m = field);
         let (off, on) = (run(0.0), run(StackConfig::default().mapping.feedback.field_stiffness_n_per_m));
         eprintln!(
             "S2, operator {i} run {k}: ringing {:.1} % → {:.1} % of contact, |F| ≥ 3 N {:.1} % → {:.1} %",
@@ -178,13 +182,7 @@ fn the_field_bound_takes_the_ringing_out_of_the_detent() {
 #[test]
 fn the_contact_gain_takes_the_chatter_out_of_the_passivity_controller() {
     for (i, k, under_goal) in [(0, 0, true), (1, 0, true), (1, 3, false)] {
-        let run = |recovery: f64| {
-            task(Case::S2, &format!("operator {i} run {k}, recovery {recovery}"), |s| {
-                s.haptic.passivity.contact_recovery_per_s = recovery;
-                s.operator = teleop_lab::evaluation::operator(&s.operator(), 1, i, k);
-            })
-            .feel
-        };
+        let run = |recovery: f64| population_s2(i, k, &format!("recovery {recovery}"), |s| s.haptic.passivity.contact_recovery_per_s = recovery);
         let (plain, gain) = (run(0.0), run(StackConfig::default().haptic.passivity.contact_recovery_per_s));
         eprintln!(
             "S2, operator {i} run {k}: ringing {:.1} % → {:.1} % of contact, |F| ≥ 3 N {:.1} % → {:.1} %, worst port energy {:.2} → {:.2} mJ",
