@@ -63,7 +63,10 @@ pub fn await_answer(port: &mut impl AnswerPort, seq: u64, sent_ns: u64, budget_n
         if let Some(c) = port.poll(now) {
             a.cmd = Some(c);
             if c.stylus_seq == seq {
-                a.same_tick = true;
+                // A tick preempted in its wait wakes past the deadline and may find an answer
+                // made after it: rendered (it is the newest), but not in time. teleopd stamps
+                // its force when it computes it, on this host's clock.
+                a.same_tick = c.stamp_ns <= deadline;
                 break;
             }
         }
@@ -179,6 +182,31 @@ mod tests {
         assert!(a.same_tick);
         assert_eq!(a.cmd.unwrap().stylus_seq, 7);
         assert!(a.wait_ns >= 60_000);
+    }
+
+    #[test]
+    fn a_tick_that_oversleeps_its_budget_renders_a_late_answer_as_a_miss() {
+        // preempted in its wait: the sleep returns 2 ms after it began, and the answer made at
+        // 1.5 ms is in the port by then
+        struct Oversleeps(Fake);
+        impl AnswerPort for Oversleeps {
+            fn poll(&mut self, now: u64) -> Option<ForceCommand> {
+                self.0.poll(now)
+            }
+            fn sleep(&mut self, _timeout: u64) {
+                self.0.t += 2_000_000;
+            }
+            fn now_ns(&mut self) -> u64 {
+                self.0.now_ns()
+            }
+        }
+        for (delay, in_time) in [(1_500_000, false), (BUDGET - 1_000, true)] {
+            let mut p = Oversleeps(Fake::new(Some(delay)));
+            let a = await_answer(&mut p, 7, SENT, BUDGET, WaitMode::Block, false);
+            assert_eq!(a.cmd.unwrap().stylus_seq, 7, "the newest force is rendered");
+            assert_eq!(a.same_tick, in_time, "answer made {delay} ns after the sample: {a:?}");
+            assert!(a.waited && a.wait_ns >= 2_000_000);
+        }
     }
 
     #[test]

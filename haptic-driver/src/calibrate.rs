@@ -174,7 +174,8 @@ pub fn model_reach(omni: &OmniParams) -> Reach {
 }
 
 /// The mock's part in a calibration: the stylus rests at the neutral point for `rest_s`, then
-/// goes out along +x, −x, +y, −y to `extent` of the model's reach and back, at `speed` m/s.
+/// goes out along +x, −x, +y, −y to `extent` of the model's reach and back, at `speed` m/s,
+/// resting [`SWEEP_DWELL_S`] at each end as a hand does against the stop.
 pub struct Sweep {
     omni: OmniParams,
     rest_s: f64,
@@ -182,6 +183,10 @@ pub struct Sweep {
     legs: [(Vector3<f64>, f64); 4],
     speed: f64,
 }
+
+/// How long the mock's stylus stays at each end of its sweep, s: without it the reach is one
+/// instant, and a servo loop that skips a few periods there (a loaded machine) reads it short.
+pub const SWEEP_DWELL_S: f64 = 0.15;
 
 impl Sweep {
     pub fn new(omni: &OmniParams, rest_s: f64, extent: f64, speed: f64) -> Sweep {
@@ -192,7 +197,7 @@ impl Sweep {
 
     /// How long the whole motion takes, s.
     pub fn duration_s(&self) -> f64 {
-        self.rest_s + self.legs.iter().map(|(_, n)| 2.0 * n / self.speed).sum::<f64>()
+        self.rest_s + self.legs.iter().map(|(_, n)| 2.0 * n / self.speed + SWEEP_DWELL_S).sum::<f64>()
     }
 
     /// The offset from the neutral point at `t_s`.
@@ -202,11 +207,18 @@ impl Sweep {
             return Vector3::zeros();
         }
         for (d, n) in &self.legs {
-            let leg = 2.0 * n / self.speed;
-            if t < leg {
-                let s = if t * self.speed < *n { t * self.speed } else { 2.0 * n - t * self.speed };
+            let out = n / self.speed;
+            if t < 2.0 * out + SWEEP_DWELL_S {
+                let s = if t < out {
+                    t * self.speed
+                } else if t < out + SWEEP_DWELL_S {
+                    *n
+                } else {
+                    2.0 * n - (t - SWEEP_DWELL_S) * self.speed
+                };
                 return d * s;
             }
+            let leg = 2.0 * out + SWEEP_DWELL_S;
             t -= leg;
         }
         Vector3::zeros()
@@ -236,32 +248,35 @@ mod tests {
     #[test]
     fn the_scripted_sweep_calibrates_to_the_model() {
         let omni = OmniParams::default();
-        let mut s = Sweep::new(&omni, 1.0, 1.0 - 1e-6, 0.1);
-        let (mut rest, mut sweep) = (Vec::new(), Vec::new());
-        let mut t = 0.0;
-        while t < s.duration_s() {
-            let (j, _) = s.sample(t);
-            let p = position(&omni, &j);
-            if t < 1.0 {
-                rest.push([p.x, p.y, p.z])
-            } else {
-                sweep.push([p.x, p.y, p.z])
+        // every tick, and a loop that reads one tick in 23 (its ends still land on the dwell)
+        for step in [1e-3, 23e-3] {
+            let mut s = Sweep::new(&omni, 1.0, 1.0 - 1e-6, 0.1);
+            let (mut rest, mut sweep) = (Vec::new(), Vec::new());
+            let mut t = 0.0;
+            while t < s.duration_s() {
+                let (j, _) = s.sample(t);
+                let p = position(&omni, &j);
+                if t < 1.0 {
+                    rest.push([p.x, p.y, p.z])
+                } else {
+                    sweep.push([p.x, p.y, p.z])
+                }
+                t += step;
             }
-            t += 1e-3;
+            let c = calibrate(&rest, &sweep).unwrap();
+            for i in 0..3 {
+                assert!((c.neutral[i] - omni.neutral[i]).abs() < 1e-9);
+            }
+            let m = model_reach(&omni);
+            for i in 0..4 {
+                assert!((c.reach[i] - m[i]).abs() < 1e-4, "step {step}: {:?} vs {m:?}", c.reach);
+            }
+            assert!((c.x_max - RANGE_FRACTION * m[0].min(m[1])).abs() < 1e-4);
+            let text = fragment(&c, "test");
+            let v: toml::Table = toml::from_str(&text).unwrap();
+            assert!((v["mapping"]["switching"]["x_max"].as_float().unwrap() - c.x_max).abs() < 1e-4);
+            assert_eq!(v["haptic"]["omni"]["neutral"].as_array().unwrap().len(), 3);
         }
-        let c = calibrate(&rest, &sweep).unwrap();
-        for i in 0..3 {
-            assert!((c.neutral[i] - omni.neutral[i]).abs() < 1e-9);
-        }
-        let m = model_reach(&omni);
-        for i in 0..4 {
-            assert!((c.reach[i] - m[i]).abs() < 1e-4, "{:?} vs {m:?}", c.reach);
-        }
-        assert!((c.x_max - RANGE_FRACTION * m[0].min(m[1])).abs() < 1e-4);
-        let text = fragment(&c, "test");
-        let v: toml::Table = toml::from_str(&text).unwrap();
-        assert!((v["mapping"]["switching"]["x_max"].as_float().unwrap() - c.x_max).abs() < 1e-4);
-        assert_eq!(v["haptic"]["omni"]["neutral"].as_array().unwrap().len(), 3);
     }
 
     #[test]
