@@ -140,8 +140,9 @@ fn commands_and_feedback_cross_a_delayed_link_restamped_on_arrival_with_the_cloc
         ],
     );
     let (rs, os) = (dir.join("robot.json"), dir.join("operator.json"));
-    // the robot's host booted 5000 s later than the operator's
-    let mut robot = bridge("robot", &cfg, &pr, &rs, &["--clock-offset-ms", "-5000000"]);
+    // the robot's host booted 5000 s before the operator's (ahead, not behind: a clock set
+    // back past this host's boot would read 0, and CI machines are young)
+    let mut robot = bridge("robot", &cfg, &pr, &rs, &["--clock-offset-ms", "5000000"]);
     let mut operator = bridge("operator", &cfg, &po, &os, &[]);
     let (op, rb) = (Ipc::open(&po, "link-test-op").unwrap(), Ipc::open(&pr, "link-test-rb").unwrap());
     let (seen, delays, fb) = drive(&op, &rb, 6.0, true);
@@ -172,8 +173,8 @@ fn commands_and_feedback_cross_a_delayed_link_restamped_on_arrival_with_the_cloc
     let off_o = o["clock_offset_ms"].as_f64().unwrap();
     // each finds the other within half its best round trip (100 ms ± 10 of relay here, and what
     // a loaded machine adds to one way and not the other)
-    assert!((off_r - 5_000_000.0).abs() < 50.0, "the robot's bridge finds the operator's clock 5000 s ahead: {off_r} ms");
-    assert!((off_o + 5_000_000.0).abs() < 50.0, "the operator's finds the robot's 5000 s behind: {off_o} ms");
+    assert!((off_r + 5_000_000.0).abs() < 50.0, "the robot's bridge finds the operator's clock 5000 s behind: {off_r} ms");
+    assert!((off_o - 5_000_000.0).abs() < 50.0, "the operator's finds the robot's 5000 s ahead: {off_o} ms");
     let rtt = o["rtt_ms_p50"].as_f64().unwrap();
     assert!(rtt >= 95.0, "the probes' round trip includes the relay's 100 ms: {rtt}");
     let cmd = &r["inbound"][0];
@@ -282,6 +283,16 @@ fn a_missing_certificate_or_a_key_of_another_stops_the_bridge_at_start_naming_th
         assert_eq!(out.status.code(), Some(78), "{name}: exits as a configuration error: {err}");
         assert!(err.contains(&format!("`{key}`")), "{name}: the message names {key}: {err}");
     }
+    // a test clock set back before this host booted would read 0 for good
+    let out = Command::new(bin("teleop-link"))
+        .args(["bridge", "--side", "operator", "--config"])
+        .arg(&cfg)
+        .args(["--prefix", &prefix, "--clock-offset-ms", "-1e12"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(78), "{err}");
+    assert!(err.contains("--clock-offset-ms") && err.contains("before it booted"), "{err}");
 }
 
 /// The robot's station (robot-proxy on the simulator, its bridge), the relay, the operator's

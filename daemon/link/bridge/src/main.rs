@@ -53,7 +53,8 @@ enum Cmd {
         /// write the link's statistics here as JSON when stopping
         #[arg(long)]
         stats_json: Option<PathBuf>,
-        /// pretend this host's clock runs this far ahead (tests of the clock estimate on one host), ms
+        /// pretend this host's clock runs this far ahead (tests of the clock estimate on one host), ms;
+        /// a clock set back must still read at least a minute after boot
         #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         clock_offset_ms: f64,
         #[arg(long, hide = true)]
@@ -195,6 +196,15 @@ fn main() {
             });
             match loaded {
                 Err(e) => config_error(&e),
+                // a clock set back past this host's boot would read 0 for good (CLOCK_MONOTONIC
+                // counts from boot): every stamp 0, no exchange the other side can use
+                Ok(_) if !clock_offset_ms.is_finite() || clock_offset_ms * 1e6 + (shm_types::now_ns() as f64) < 60e9 => {
+                    eprintln!(
+                        "teleop-link: --clock-offset-ms {clock_offset_ms} sets this host's clock back before it booted ({:.0} s ago) or within a minute of it: give a later one",
+                        shm_types::now_ns() as f64 * 1e-9
+                    );
+                    exit::CONFIG
+                }
                 Ok((cfg, ipc)) => {
                     let opts = bridge::Opts { side, cfg, ipc, seconds, clock_offset_ns: (clock_offset_ms * 1e6) as i64 };
                     match bridge::run(opts).and_then(|s| write_json(stats_json.as_ref(), &s)) {
