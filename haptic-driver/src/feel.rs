@@ -147,6 +147,8 @@ pub struct FeelReport {
     /// what the passivity controller took out, mJ, and its largest damping, N·s/m
     pub dissipated_mj: f64,
     pub peak_damping_n_s_per_m: f64,
+    /// the lowest share of the contact force the controller let through (1: it never cut)
+    pub lowest_contact_gain: f64,
 }
 
 impl FeelReport {
@@ -158,6 +160,7 @@ impl FeelReport {
             worst_energy_mj: p.worst_energy_j * 1e3,
             dissipated_mj: p.dissipated_j * 1e3,
             peak_damping_n_s_per_m: p.peak_damping,
+            lowest_contact_gain: p.lowest_contact_gain,
         }
     }
 }

@@ -144,6 +144,8 @@ pub struct PassivityState {
     pub peak_damping: f64,
     /// β: the share of the contact force the controller lets through (1: all of it)
     pub contact_gain: f64,
+    /// the lowest β so far
+    pub lowest_contact_gain: f64,
 }
 
 /// Faster than this the stylus tip did not move but jumped, m/s (a hand peaks near 1.5 m/s); the
@@ -174,7 +176,7 @@ impl Passivity {
             cap_j,
             held: Vector3::zeros(),
             last: None,
-            state: PassivityState { contact_gain: 1.0, ..Default::default() },
+            state: PassivityState { contact_gain: 1.0, lowest_contact_gain: 1.0, ..Default::default() },
             counters: PassivityCounters::default(),
         }
     }
@@ -253,6 +255,7 @@ impl Passivity {
                     out -= raw * (1.0 - next_beta);
                 }
                 self.state.contact_gain = next_beta;
+                self.state.lowest_contact_gain = self.state.lowest_contact_gain.min(next_beta);
             }
         }
         // the damping part (the cut of the contact push is counted apart, as `saturated`)
@@ -369,6 +372,7 @@ mod tests {
             p.control(f, f, Vector3::zeros(), dt);
         }
         assert_eq!(p.state().contact_gain, 1.0);
+        assert!((p.state().lowest_contact_gain - beta).abs() < 1e-12, "the stats keep the dip: {:?}", p.state());
         assert_eq!(p.control(f, f, Vector3::zeros(), dt), Vector3::zeros());
         // the plain controller lets the contact back on the next tick
         assert_eq!(plain.control(f, f, Vector3::zeros(), dt), Vector3::zeros());

@@ -634,7 +634,7 @@ impl LinkStatus {
 /// haptic-driver → anyone, once a second: the loop's health.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[repr(C)]
-#[type_name("teleop_HapticStats_v3")]
+#[type_name("teleop_HapticStats_v4")]
 pub struct HapticStats {
     pub seq: u64,
     pub stamp_ns: u64,
@@ -670,6 +670,9 @@ pub struct HapticStats {
     pub dissipated_mj: f64,
     /// the controller's largest damping since the previous stats sample, N·s/m
     pub pc_damping_n_s_per_m: f64,
+    /// the controller's lowest contact gain β since the previous stats sample: the share of the
+    /// contact force it let through (1: all of it)
+    pub contact_gain: f64,
     /// the feel of contact so far (`haptic_driver::feel`): time with ξ_h > 0.5, the share of it
     /// that rang, the share at |F| ≥ 3 N
     pub contact_s: f64,
@@ -690,7 +693,7 @@ mod layout_tests {
         assert_eq!((size_of::<ForceCommand>(), align_of::<ForceCommand>()), (120, 8));
         assert_eq!((size_of::<RobotCommand>(), align_of::<RobotCommand>()), (120, 8));
         assert_eq!((size_of::<RobotFeedback>(), align_of::<RobotFeedback>()), (240, 8));
-        assert_eq!((size_of::<HapticStats>(), align_of::<HapticStats>()), (224, 8));
+        assert_eq!((size_of::<HapticStats>(), align_of::<HapticStats>()), (232, 8));
         assert_eq!((size_of::<LinkStatus>(), align_of::<LinkStatus>()), (80, 8));
         assert_eq!((size_of::<SimTruth>(), align_of::<SimTruth>()), (264, 8));
         assert_eq!((size_of::<LaserScan>(), align_of::<LaserScan>()), (80 + 8 * LaserScan::MAX_BEAMS, 8));

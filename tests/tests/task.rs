@@ -52,6 +52,7 @@ fn s2_completes_the_default_world_with_the_real_processes() {
     // through on a loaded machine: −0.1 and −7.9 mJ in two quiet runs here, against hundreds of
     // mJ for the measured contact without the controller in the lockstep loop)
     assert!(n("worst_energy_mj") > -20.0 && n("dissipated_mj") > 0.0, "{f}");
+    assert!((0.0..=1.0).contains(&n("lowest_contact_gain")), "{f}");
 }
 
 #[test]

@@ -196,6 +196,7 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
         "id=\"xi-h\"",
         "id=\"force\"",
         "id=\"pc-damping\"",
+        "id=\"pc-gain\"",
         "id=\"pc-energy\"",
     ] {
         assert!(page.contains(id), "the page lacks {id}");
@@ -240,6 +241,8 @@ fn the_page_in_a_real_browser_follows_a_demo_and_bad_clients_change_nothing() {
     assert_eq!(b["hand"], "engaged", "the hand indicator");
     let (damping, energy) = (b["pc-damping"].as_str().unwrap(), b["pc-energy"].as_str().unwrap());
     assert!(damping.ends_with("N·s/m") && energy.contains("mJ (worst"), "the passivity meter: {damping:?}, {energy:?}");
+    let gain: f64 = b["pc-gain"].as_str().unwrap().trim_end_matches(" %").parse().expect("#pc-gain shows a percentage");
+    assert!((0.0..=100.0).contains(&gain), "the contact gain: {}", b["pc-gain"]);
     let shots = b["shots"].as_array().unwrap();
     assert!(shots[0]["inked"].as_f64().unwrap() > 0.02 && shots[0]["colours"].as_u64().unwrap() > 20, "the world is drawn: {}", shots[0]);
     assert!(shots[0]["robot_px"].as_u64().unwrap() > 50, "the robot is drawn: {}", shots[0]);

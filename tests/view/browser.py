@@ -154,7 +154,7 @@ def main(url, out, mode=None):
             return result
         # the passivity meter fills once the haptic driver's stats arrive (10 Hz)
         wait.until(lambda d: d.find_element(By.ID, "pc-energy").text.endswith(")"))
-        for key in ("clock", "status", "hand", "xi-h", "force", "mode", "guard", "pc-damping", "pc-energy"):
+        for key in ("clock", "status", "hand", "xi-h", "force", "mode", "guard", "pc-damping", "pc-gain", "pc-energy"):
             result[key] = driver.find_element(By.ID, key).text
         # #xi-v and the stamp of the robot command it shows, every 100 ms for 3 s: read in one
         # script turn, since two WebDriver calls may straddle a frame and pair a text with the

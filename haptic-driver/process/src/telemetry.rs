@@ -133,11 +133,12 @@ struct Telemetry {
     ticks_at_ping: u64,
     /// the stylus's reach from the neutral point, published for teleopd's range check
     reach: [f64; 4],
-    /// the newest tick's passivity state and feel, and the largest damping since the last
-    /// stats sample
+    /// the newest tick's passivity state and feel, and the largest damping and lowest contact
+    /// gain since the last stats sample
     passivity: haptic_driver::passivity::PassivityState,
     feel: haptic_driver::feel::FeelFigures,
     peak_damping: f64,
+    lowest_gain: f64,
     last_stats: Instant,
 }
 
@@ -185,6 +186,7 @@ impl Telemetry {
             passivity: Default::default(),
             feel: Default::default(),
             peak_damping: 0.0,
+            lowest_gain: 1.0,
             last_stats: Instant::now(),
         }
     }
@@ -199,6 +201,7 @@ impl Telemetry {
             );
         }
         self.peak_damping = self.peak_damping.max(r.passivity.damping);
+        self.lowest_gain = self.lowest_gain.min(r.passivity.contact_gain);
         (self.passivity, self.feel) = (r.passivity, r.feel);
         let sum = &mut self.sum;
         sum.ticks += 1;
@@ -251,6 +254,7 @@ impl Telemetry {
         }
         let (ps, feel) = (&self.passivity, &self.feel);
         let pc_damping = std::mem::take(&mut self.peak_damping);
+        let contact_gain = std::mem::replace(&mut self.lowest_gain, 1.0);
         if let Some(sp) = &self.stats_pub {
             let _ = send(
                 sp,
@@ -277,6 +281,7 @@ impl Telemetry {
                     worst_energy_mj: ps.worst_energy_j * 1e3,
                     dissipated_mj: ps.dissipated_j * 1e3,
                     pc_damping_n_s_per_m: pc_damping,
+                    contact_gain,
                     contact_s: feel.contact_s,
                     ringing_share: feel.ringing_share(),
                     strong_share: feel.strong_share(),

@@ -809,14 +809,15 @@ fn print_summary(s: &Value) {
     if !f.is_null() {
         let n = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
         eprintln!(
-            "  feel            contact {:.1} s: ringing {:.1} %, |F| >= 3 N {:.1} %; passivity ({}): worst port energy {:.2} mJ, {:.1} mJ taken out, peak damping {:.1} N*s/m",
+            "  feel            contact {:.1} s: ringing {:.1} %, |F| >= 3 N {:.1} %; passivity ({}): worst port energy {:.2} mJ, {:.1} mJ taken out, peak damping {:.1} N*s/m, contact gain down to {:.2}",
             n("contact_s"),
             100.0 * n("ringing_share"),
             100.0 * n("strong_share"),
             s["passivity_controller"].as_str().unwrap_or("?"),
             n("worst_energy_mj"),
             n("dissipated_mj"),
-            n("peak_damping_n_s_per_m")
+            n("peak_damping_n_s_per_m"),
+            n("lowest_contact_gain")
         );
     }
     if let Some(f) = s["same_tick_fraction"].as_f64() {

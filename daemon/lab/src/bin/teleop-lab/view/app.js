@@ -434,8 +434,11 @@ function drawTexts(f, now) {
   }
   if (f.stats) {
     // the passivity meter (haptic_driver::passivity): the controller's damping against the
-    // stack's bound on the total, and the energy the hand has put into the contact channel
-    const s = f.stats, bound = 10;
+    // stack's bound on the total, the share of the contact force it lets through (its lowest
+    // over the last stats period) and the energy the hand has put into the contact channel
+    const s = f.stats, bound = 10, gain = s.contact_gain ?? 1;
+    $("pc-gain").textContent = `${(100 * gain).toFixed(0)} %`;
+    $("bar-gain").style.width = `${100 * gain}%`;
     $("pc-damping").textContent = `${s.pc_damping_n_s_per_m.toFixed(1)} N·s/m`;
     $("bar-pc").style.width = `${Math.min(100, (100 * s.pc_damping_n_s_per_m) / bound)}%`;
     $("pc-energy").textContent = `${s.port_energy_mj.toFixed(2)} mJ (worst ${s.worst_energy_mj.toFixed(2)}, taken out ${s.dissipated_mj.toFixed(1)})`;
