@@ -125,6 +125,8 @@ pub struct Tick {
     /// what the mapper commanded, and what the device rendered (the damper included), N
     pub f_e: [f64; 3],
     pub rendered: [f64; 3],
+    /// the contact's share of f_e (the rest is the paper's virtual fields), N
+    pub f_contact: [f64; 3],
     pub xi: shm_types::Xi,
     pub status: u32,
     /// the base command η (v m/s, ω rad/s) and the arm reference Q_s teleopd sent
@@ -260,6 +262,7 @@ fn drive<S: StylusSource>(
                 stylus,
                 f_e: out.force.f_e,
                 rendered: force,
+                f_contact: out.force.f_contact,
                 xi: command.xi,
                 status: command.status,
                 eta: command.eta,
