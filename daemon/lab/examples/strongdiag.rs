@@ -31,7 +31,26 @@ fn main() {
         use std::io::Write;
         if let Some(w) = dump.as_mut() {
             let p = t.stylus.p_m;
-            let _ = writeln!(w, "{:.3},{:?},{:.3},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}", t.t, t.phase, t.xi.xi_v, t.xi.xi_h, p[0], p[1], p[2], t.f_e[0], t.f_e[1], t.f_e[2], t.f_contact[2], t.rendered[2], t.contact_surface[3], t.eta[0], t.eta[1], t.truth.ee[2] - t.truth.target[2]);
+            let _ = writeln!(
+                w,
+                "{:.3},{:?},{:.3},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+                t.t,
+                t.phase,
+                t.xi.xi_v,
+                t.xi.xi_h,
+                p[0],
+                p[1],
+                p[2],
+                t.f_e[0],
+                t.f_e[1],
+                t.f_e[2],
+                t.f_contact[2],
+                t.rendered[2],
+                t.contact_surface[3],
+                t.eta[0],
+                t.eta[1],
+                t.truth.ee[2] - t.truth.target[2]
+            );
         }
         if t.xi.xi_h <= 0.5 {
             return;
@@ -51,10 +70,26 @@ fn main() {
     });
     let r = r.unwrap();
     let f = &r.summary.feel;
-    println!("{} op {i} rep {k}: completed {} T {:.1} contact {:.1} s strong {:.1} % ringing {:.1} %", case.name(), r.summary.completed, r.summary.t_task_s, f.contact_s, 100.0 * f.strong_share, 100.0 * f.ringing_share);
+    println!(
+        "{} op {i} rep {k}: completed {} T {:.1} contact {:.1} s strong {:.1} % ringing {:.1} %",
+        case.name(),
+        r.summary.completed,
+        r.summary.t_task_s,
+        f.contact_s,
+        100.0 * f.strong_share,
+        100.0 * f.ringing_share
+    );
     for (ph, e) in &by {
         if e[1] > 0.0 {
-            println!("  {ph:<14} contact {:6.1} s strong {:5.2} s (|f_e|>=3 {:5.2}, contact share {:5.2}, z share {:.2}, base commanded {:.2})", e[0], e[1], e[2], e[3] / e[1], e[4] / e[1], e[5] / e[1]);
+            println!(
+                "  {ph:<14} contact {:6.1} s strong {:5.2} s (|f_e|>=3 {:5.2}, contact share {:5.2}, z share {:.2}, base commanded {:.2})",
+                e[0],
+                e[1],
+                e[2],
+                e[3] / e[1],
+                e[4] / e[1],
+                e[5] / e[1]
+            );
         } else {
             println!("  {ph:<14} contact {:6.1} s", e[0]);
         }
