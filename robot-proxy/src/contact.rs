@@ -35,13 +35,18 @@ pub struct ContactModelParams {
     pub hold_s: f64,
     /// the base moving faster than this drops the model, m/s (rad/s for the yaw rate)
     pub max_base_speed: f64,
-    /// the time constant of the surface height's low-pass, s
+    /// the time constant of the surface height's low-pass, s (and of the payload's weight)
     pub smoothing_s: f64,
+    /// take a held load's weight out of f_tou ([`PayloadTare`]), so that what is fed back is the
+    /// touching force the paper names (Eq. 13) and the surface estimate sees a held object touch
+    /// down (the default, chosen by measurement: docs/TASK.md, "The held load"); off: the
+    /// sensor's reading as it comes
+    pub tare_payload: bool,
 }
 
 impl Default for ContactModelParams {
     fn default() -> Self {
-        Self { enabled: true, stiffness_n_per_m: 300.0, min_force_n: 0.3, hold_s: 3.0, max_base_speed: 0.02, smoothing_s: 0.05 }
+        Self { enabled: true, stiffness_n_per_m: 300.0, min_force_n: 0.3, hold_s: 3.0, max_base_speed: 0.02, smoothing_s: 0.05, tare_payload: true }
     }
 }
 
@@ -116,11 +121,104 @@ impl SurfaceEstimator {
     }
 }
 
+/// A held load's weight, taken out of the vertical contact force the way a wrist sensor is
+/// biased after a grasp. (choice) Contact here only pushes the fingertip up (the tops of tables
+/// and trays), so with the gripper still the lowest low-passed f_z seen is the load hanging
+/// from it (0 with nothing held); the gripper moving (a grasp, a release) starts afresh. What it
+/// cannot tell apart: a load pressed down onto a surface from the moment it was gripped reads as
+/// lighter, until it is lifted.
+#[derive(Debug, Clone)]
+pub struct PayloadTare {
+    enabled: bool,
+    smoothing_s: f64,
+    /// the load's f_z, N (≤ 0)
+    weight_n: f64,
+    lp: Option<f64>,
+    gripper_at: f64,
+    last_ns: Option<u64>,
+}
+
+impl PayloadTare {
+    pub fn new(p: &ContactModelParams) -> Self {
+        Self { enabled: p.tare_payload, smoothing_s: p.smoothing_s, weight_n: 0.0, lp: None, gripper_at: f64::NAN, last_ns: None }
+    }
+
+    /// One measurement: the contact force `f_tou` (base frame, N) and the gripper's opening, m.
+    pub fn update(&mut self, now_ns: u64, f_tou: [f64; 3], gripper: f64) {
+        if !self.enabled {
+            return;
+        }
+        let dt = self.last_ns.map(|t| now_ns.saturating_sub(t) as f64 * 1e-9).unwrap_or(0.0);
+        self.last_ns = Some(now_ns);
+        if !(f_tou[2].is_finite() && gripper.is_finite()) {
+            return;
+        }
+        // the first reading (gripper_at NaN) starts afresh too
+        if self.gripper_at.is_nan() || (gripper - self.gripper_at).abs() > GRIPPER_CHANGE_M {
+            (self.weight_n, self.lp, self.gripper_at) = (0.0, None, gripper);
+        }
+        let lp = match self.lp {
+            Some(l) if self.smoothing_s > 0.0 => l + (dt / (self.smoothing_s + dt)).clamp(0.0, 1.0) * (f_tou[2] - l),
+            _ => f_tou[2],
+        };
+        self.lp = Some(lp);
+        self.weight_n = self.weight_n.min(lp);
+    }
+
+    /// The held load's f_z, N (≤ 0; 0 when off or nothing is held).
+    pub fn weight_n(&self) -> f64 {
+        self.weight_n
+    }
+
+    /// `f_tou` without the load.
+    pub fn touching(&self, f_tou: [f64; 3]) -> [f64; 3] {
+        [f_tou[0], f_tou[1], f_tou[2] - self.weight_n]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_held_load_is_tared_out_and_its_touch_down_remains() {
+        let p = ContactModelParams::default();
+        assert!(p.tare_payload, "the default");
+        let mut t = PayloadTare::new(&p);
+        let (open, shut) = (0.01, 0.004);
+        // open and free, then closing on a 0.2 kg cube: nothing to tare while the jaw moves
+        t.update(0, [0.0; 3], open);
+        for k in 0..10 {
+            t.update((10 + k * 10) * MS, [0.0; 3], open - k as f64 * 6e-4);
+        }
+        assert_eq!(t.weight_n(), 0.0);
+        // gripped and lifted: the cube hangs from the sensor
+        let w = -0.2 * 9.81;
+        for k in 0..100 {
+            t.update((200 + k * 10) * MS, [0.0, 0.0, w], shut);
+        }
+        assert!((t.weight_n() - w).abs() < 1e-6, "{}", t.weight_n());
+        assert!(t.touching([0.0, 0.0, w])[2].abs() < 1e-6, "carried: no touching force");
+        // set down on the tray, pressing 1.2 N: that is what remains
+        for k in 0..50 {
+            t.update((1200 + k * 10) * MS, [0.0, 0.0, w + 1.2], shut);
+        }
+        assert!((t.touching([0.0, 0.0, w + 1.2])[2] - 1.2).abs() < 1e-6);
+        // released: the jaw opens, the tare starts afresh, a bare fingertip's press is whole
+        t.update(1800 * MS, [0.0, 0.0, 0.8], open);
+        assert_eq!(t.weight_n(), 0.0);
+        assert_eq!(t.touching([0.0, 0.0, 0.8]), [0.0, 0.0, 0.8]);
+        // off: the reading as it comes; a non-finite reading leaves the tare
+        let mut off = PayloadTare::new(&ContactModelParams { tare_payload: false, ..p.clone() });
+        off.update(0, [0.0, 0.0, w], shut);
+        assert_eq!(off.touching([0.0, 0.0, w]), [0.0, 0.0, w]);
+        let mut t = PayloadTare::new(&p);
+        t.update(0, [0.0, 0.0, w], shut);
+        t.update(10 * MS, [0.0, 0.0, f64::NAN], shut);
+        assert!((t.weight_n() - w).abs() < 1e-9);
+    }
 
     #[test]
     fn a_press_gives_the_surface_at_zero_force_and_it_lasts_while_the_scene_holds() {

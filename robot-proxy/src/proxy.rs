@@ -2,7 +2,7 @@
 //! from Q_s to joint targets within limits, η to a base twist within limits (and within what
 //! the obstacle memory allows on the laser's blind side, [`crate::memory`]), gripper.
 
-use crate::contact::{ContactModelParams, SurfaceEstimator};
+use crate::contact::{ContactModelParams, PayloadTare, SurfaceEstimator};
 use crate::driver::{BaseTwist, DriverCommand};
 use crate::kinematics::{self, YouBotParams};
 use crate::memory::{MemoryParams, ObstacleMemory};
@@ -38,8 +38,9 @@ pub struct Proxy {
     gripper: f64,
     last_clamped: bool,
     ik_cache: ([f64; 3], kinematics::IkSolution),
-    /// the contact model sent with the feedback
+    /// the contact model sent with the feedback, and the held load taken out of f_tou
     surface: SurfaceEstimator,
+    tare: PayloadTare,
     /// the obstacle memory for the blind side, and the odometry of the last tick
     pub memory: Option<ObstacleMemory>,
     odom: Option<[f64; 3]>,
@@ -53,6 +54,7 @@ impl Proxy {
     pub fn new(youbot: YouBotParams, limits: ProxyLimits) -> Self {
         let ik_cache = ([f64::NAN; 3], kinematics::ik(&youbot, [0.0, 0.3, 0.3]));
         let surface = SurfaceEstimator::new(ContactModelParams::default());
+        let tare = PayloadTare::new(&ContactModelParams::default());
         Self {
             youbot,
             limits,
@@ -62,6 +64,7 @@ impl Proxy {
             last_clamped: false,
             ik_cache,
             surface,
+            tare,
             memory: None,
             odom: None,
             laser_mount: [0.0; 2],
@@ -88,6 +91,7 @@ impl Proxy {
 
     /// With this contact model's settings (the default's otherwise).
     pub fn with_contact_model(mut self, p: ContactModelParams) -> Self {
+        self.tare = PayloadTare::new(&p);
         self.surface = SurfaceEstimator::new(p);
         self
     }
@@ -117,9 +121,12 @@ impl Proxy {
             let usable = measured.has(driver_status::CONNECTED) && m.on_odom(measured.odom);
             self.odom = usable.then_some(measured.odom);
         }
-        if measured.has(driver_status::CONNECTED) && self.surface.enabled() {
-            let tip = kinematics::fk(&self.youbot, &measured.arm_joints);
-            self.surface.update(now_ns, tip, measured.f_tou, measured.base_velocity, measured.gripper);
+        if measured.has(driver_status::CONNECTED) {
+            self.tare.update(now_ns, measured.f_tou, measured.gripper);
+            if self.surface.enabled() {
+                let tip = kinematics::fk(&self.youbot, &measured.arm_joints);
+                self.surface.update(now_ns, tip, self.tare.touching(measured.f_tou), measured.base_velocity, measured.gripper);
+            }
         }
         let Some((c, _)) = self.last.filter(|_| !self.deadman(now_ns)) else {
             self.counts.deadman_ticks += 1;
@@ -191,6 +198,7 @@ impl Proxy {
             command_seq: self.last.map(|(c, _)| c.seq).unwrap_or(0),
             d: d.clamp(0.0, RobotFeedback::MAX_DISTANCE),
             d_bo,
+            f_tou: self.tare.touching(st.f_tou),
             ..*st
         }
     }
