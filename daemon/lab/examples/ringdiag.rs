@@ -3,7 +3,9 @@
 //! device rendered, its damper included), whether its contact part or its virtual fields rang,
 //! and whether the contact model came or went in it. One lockstep run over a link of `RTT` ms
 //! (jitter ±10 % of the one-way delay, 1 % loss, as `task-report --rtt-ms`):
-//! `RTT=300 OP=i REP=k cargo run --release -p teleop-lab --example ringdiag -- CASE [WORLD.toml]`.
+//! `RTT=300 OP=i REP=k cargo run --release -p teleop-lab --example ringdiag -- CASE [WORLD.toml]`;
+//! `DUMP=file.csv` writes every contact tick (columns in its first line) and prints where each
+//! ringing window ended.
 use haptic_driver::feel::{FeelMeter, CONTACT_XI_H};
 use robot_proxy::sim::world::World;
 use std::collections::BTreeMap;
@@ -39,7 +41,21 @@ fn main() {
     // per phase: windows rung, and of them: per meter also rung, the model came or went
     let mut by: BTreeMap<String, (u64, Vec<u64>, u64)> = BTreeMap::new();
     let (mut model_was, mut toggles, mut phase_in_window) = (false, 0u64, String::new());
+    let mut dump = std::env::var("DUMP").ok().map(|p| std::io::BufWriter::new(std::fs::File::create(p).unwrap()));
+    if let Some(w) = dump.as_mut() {
+        use std::io::Write;
+        let _ = writeln!(w, "t_s,phase,xi_h,px,py,pz,fe_x,fe_y,fe_z,r_x,r_y,r_z");
+    }
     let r = run_task_over(&s, world, 600.0, link, |t| {
+        if let (Some(w), true) = (dump.as_mut(), t.xi.xi_h > CONTACT_XI_H) {
+            use std::io::Write;
+            let (p, f, r) = (t.stylus.p_m, t.f_e, t.rendered);
+            let _ = writeln!(
+                w,
+                "{:.3},{:?},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3}",
+                t.t, t.phase, t.xi.xi_h, p[0], p[1], p[2], f[0], f[1], f[2], r[0], r[1], r[2]
+            );
+        }
         let model = t.contact_surface[3] > 0.0;
         if t.xi.xi_h > CONTACT_XI_H && model != model_was {
             toggles += 1;
@@ -58,6 +74,9 @@ fn main() {
         if m[0].closed().windows != before {
             let now: Vec<u64> = m.iter().map(|mi| mi.closed().ringing_windows).collect();
             if now[0] > rang[0] {
+                if dump.is_some() {
+                    println!("  a window rang, closed at t = {:.3} s", t.t);
+                }
                 let e = by.entry(phase_in_window.clone()).or_insert((0, vec![0; names.len()], 0));
                 e.0 += 1;
                 for (j, (a, b)) in now.iter().zip(&rang).enumerate() {
