@@ -7,29 +7,17 @@
 //! `DUMP=file.csv` writes every contact tick (columns in its first line) and prints where each
 //! ringing window ended.
 use haptic_driver::feel::{FeelMeter, CONTACT_XI_H};
-use robot_proxy::sim::world::World;
 use std::collections::BTreeMap;
-use teleop_core::cases::Case;
 use teleop_lab::lockstep::{run_task_over, Link};
-use teleop_lab::stack::StackConfig;
 use teleop_link::model::LinkParams;
 
-const SEED: u64 = 1;
-
-fn env(k: &str, d: &str) -> String {
-    std::env::var(k).unwrap_or(d.into())
-}
+#[path = "support/run.rs"]
+mod run;
+use run::{env, SEED};
 
 fn main() {
-    let a: Vec<String> = std::env::args().collect();
-    let case: Case = a[1].parse().unwrap();
-    let world = a.get(2).map(|p| std::fs::read_to_string(p).unwrap()).unwrap_or(robot_proxy::sim::driver::DEFAULT_WORLD.into());
-    let mut s = StackConfig::default();
-    s.mapping.case = case.config();
-    let (i, k): (u64, u64) = (env("OP", "0").parse().unwrap(), env("REP", "0").parse().unwrap());
+    let (case, s, world, (i, k)) = run::setup();
     let rtt: f64 = env("RTT", "0").parse().unwrap();
-    s.operator = teleop_lab::evaluation::operator(&s.operator(), SEED, i, k);
-    let world = World::from_toml_str(&world).unwrap();
     let link = Link { params: LinkParams::from_rtt_ms(rtt, rtt * 0.5 * 0.1, 0.01).unwrap(), seed: SEED ^ (i << 32) ^ (k << 16) ^ 0x5eed };
     let rate = 1000.0;
     let dt = 1.0 / rate;

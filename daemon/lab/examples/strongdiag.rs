@@ -3,21 +3,14 @@
 //! virtual fields), how vertical it is, and how often the base was being driven. One lockstep run:
 //! `OP=i REP=k cargo run --release -p teleop-lab --example strongdiag -- CASE [WORLD.toml]`;
 //! `DUMP=file.csv` writes every tick (columns in its first line).
-use robot_proxy::sim::world::World;
 use std::collections::BTreeMap;
-use teleop_core::cases::Case;
 use teleop_lab::lockstep::run_task_with;
-use teleop_lab::stack::StackConfig;
+
+#[path = "support/run.rs"]
+mod run;
 
 fn main() {
-    let a: Vec<String> = std::env::args().collect();
-    let case: Case = a[1].parse().unwrap();
-    let world = a.get(2).map(|p| std::fs::read_to_string(p).unwrap()).unwrap_or(robot_proxy::sim::driver::DEFAULT_WORLD.into());
-    let mut s = StackConfig::default();
-    s.mapping.case = case.config();
-    let (i, k): (u64, u64) = (std::env::var("OP").unwrap_or("0".into()).parse().unwrap(), std::env::var("REP").unwrap_or("0".into()).parse().unwrap());
-    s.operator = teleop_lab::evaluation::operator(&s.operator(), 1, i, k);
-    let world = World::from_toml_str(&world).unwrap();
+    let (case, s, world, (i, k)) = run::setup();
     let dt = 1e-3;
     // per operator phase: contact s, strong s, of it with |F_e| ≥ 3 N, then over the strong
     // ticks: the contact's share of |F_e|, |F_z|/|F|, the base driven (|v| or |ω| > 0.02)
