@@ -50,9 +50,15 @@ fn s2_completes_the_default_world_with_the_real_processes() {
     assert_eq!(s["passivity_controller"], "tdpa", "{s}");
     // the port gives back little more than it took (the controller's bound lets a few mJ
     // through on a loaded machine: −0.1 and −7.9 mJ in two quiet runs here, against hundreds of
-    // mJ for the measured contact without the controller in the lockstep loop)
-    assert!(n("worst_energy_mj") > -20.0 && n("dissipated_mj") > 0.0, "{f}");
+    // mJ for the measured contact without the controller in the lockstep loop). A run may need
+    // nothing taken out at all: with the held load tared out, one of 15 lockstep S2 runs on
+    // this world dissipated 0 mJ, and so did a CI run
+    assert!(n("worst_energy_mj") > -20.0 && n("dissipated_mj") >= 0.0, "{f}");
     assert!((0.0..=1.0).contains(&n("lowest_contact_gain")), "{f}");
+    // the controller cuts the contact force only beyond its damping, within the damping's bound
+    let damping = n("peak_damping_n_s_per_m");
+    assert!(damping > 0.0 || n("lowest_contact_gain") == 1.0, "a cut without damping: {f}");
+    assert!(damping <= 10.0, "beyond the documented bound: {f}");
 }
 
 #[test]
