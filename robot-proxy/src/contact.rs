@@ -103,7 +103,7 @@ impl SurfaceEstimator {
         let h = tip[2] + f_tou[2] / k;
         self.surface = Some(match self.surface {
             Some(s) => {
-                let a = if self.p.smoothing_s > 0.0 { (dt / (self.p.smoothing_s + dt)).clamp(0.0, 1.0) } else { 1.0 };
+                let a = smoothing_gain(self.p.smoothing_s, dt);
                 [tip[0], tip[1], s[2] + a * (h - s[2]), k]
             }
             None => [tip[0], tip[1], h, k],
@@ -118,6 +118,15 @@ impl SurfaceEstimator {
 
     pub fn surface(&self) -> Option<Surface> {
         self.surface
+    }
+}
+
+/// The step of a first-order low-pass of time constant `tau_s` over `dt_s` (1: no smoothing).
+fn smoothing_gain(tau_s: f64, dt_s: f64) -> f64 {
+    if tau_s > 0.0 {
+        (dt_s / (tau_s + dt_s)).clamp(0.0, 1.0)
+    } else {
+        1.0
     }
 }
 
@@ -158,8 +167,8 @@ impl PayloadTare {
             (self.weight_n, self.lp, self.gripper_at) = (0.0, None, gripper);
         }
         let lp = match self.lp {
-            Some(l) if self.smoothing_s > 0.0 => l + (dt / (self.smoothing_s + dt)).clamp(0.0, 1.0) * (f_tou[2] - l),
-            _ => f_tou[2],
+            Some(l) => l + smoothing_gain(self.smoothing_s, dt) * (f_tou[2] - l),
+            None => f_tou[2],
         };
         self.lp = Some(lp);
         self.weight_n = self.weight_n.min(lp);

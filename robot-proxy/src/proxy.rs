@@ -53,8 +53,9 @@ pub struct Proxy {
 impl Proxy {
     pub fn new(youbot: YouBotParams, limits: ProxyLimits) -> Self {
         let ik_cache = ([f64::NAN; 3], kinematics::ik(&youbot, [0.0, 0.3, 0.3]));
-        let surface = SurfaceEstimator::new(ContactModelParams::default());
-        let tare = PayloadTare::new(&ContactModelParams::default());
+        let contact = ContactModelParams::default();
+        let tare = PayloadTare::new(&contact);
+        let surface = SurfaceEstimator::new(contact);
         Self {
             youbot,
             limits,
