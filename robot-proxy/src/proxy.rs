@@ -230,6 +230,21 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     #[test]
+    fn the_feedback_carries_the_touching_force_without_the_held_load() {
+        let limits = ProxyLimits { deadman_ns: 80 * MS, max_v: 0.8, max_omega: 1.5 };
+        let w = -0.2 * 9.81;
+        let held = RobotFeedback { status: driver_status::CONNECTED, gripper: 0.004, f_tou: [0.0, 0.0, w], ..Default::default() };
+        let mut on = Proxy::new(YouBotParams::default(), limits);
+        let mut off = Proxy::new(YouBotParams::default(), limits).with_contact_model(ContactModelParams { tare_payload: false, ..Default::default() });
+        for k in 0..100 {
+            on.tick(k * 10 * MS, &held);
+            off.tick(k * 10 * MS, &held);
+        }
+        assert!(on.feedback(1, 990 * MS, &held).f_tou[2].abs() < 1e-6, "carried: no touching force");
+        assert_eq!(off.feedback(1, 990 * MS, &held).f_tou, [0.0, 0.0, w], "off: the sensor as it reads");
+    }
+
+    #[test]
     fn the_deadman_counts_from_the_command_stamp_when_it_arrives_late() {
         let mut p = Proxy::new(YouBotParams::default(), ProxyLimits { deadman_ns: 80 * MS, max_v: 0.8, max_omega: 1.5 });
         let now = 10_000 * MS;
