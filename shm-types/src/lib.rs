@@ -372,8 +372,10 @@ pub struct SimTruth {
     pub command_mode: u32,
     /// how many of `route` are set
     pub route_len: u32,
-    #[serde(skip)]
-    pub _reserved: u32,
+    /// how old the picture was when it reached this station, µs: set by the link's bridge from
+    /// its clock estimate, as a camera feed across a link would show its lag (0: made on this
+    /// host, or not known; the field was reserved before, so an older peer sends 0)
+    pub age_us: u32,
     /// simulated time since the simulator started, s
     pub t_sim: f64,
     /// base pose in the world (x m, y m, yaw rad)

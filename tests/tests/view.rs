@@ -313,6 +313,8 @@ fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_
     let rtt = b["link_rtt_ms"].as_f64().unwrap();
     assert!((330.0..3000.0).contains(&rtt), "#link shows the relay's 400 ms round trip: {} ({rtt} ms)", b["link"]);
     assert!(b["link"].as_str().unwrap().contains("loss"), "and the loss: {}", b["link"]);
+    let lag = b["link_picture_ms"].as_f64().unwrap_or(f64::NAN);
+    assert!((150.0..3000.0).contains(&lag), "and how old the picture is, at least the relay's 200 ms one way: {} ({lag} ms)", b["link"]);
     eprintln!("browser: {} ; shots {}", b["link"], b["shots"]);
     // 400 ms of commands in flight at the base's speed: the outline is a dozen cm ahead
     assert!(b["predicted_px"].as_u64().unwrap() > 20, "the predicted robot is drawn apart from the one last seen: {}", b["shots"]);
@@ -326,6 +328,8 @@ fn the_page_shows_the_link_and_the_robot_where_the_commands_in_flight_will_take_
     let l = &r["topics"]["link/status"];
     assert!(l["count"].as_u64().unwrap_or(0) >= 4, "the link's status twice a second: {}", r["topics"]);
     assert!(l["sample"]["rtt_ms"].is_number() && l["schema_encoding"] == "jsonschema", "{l}");
+    let truth = &r["topics"]["sim/truth"]["sample"];
+    assert!(truth["age_us"].as_u64().is_some_and(|a| a >= 150_000), "the recorded picture keeps its lag across the link: {truth}");
     let (mut view, mut ws) = replay(&record);
     ws.send_text(r#"{"type":"hello"}"#).unwrap();
     let f =

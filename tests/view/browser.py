@@ -110,6 +110,7 @@ def link_view(driver, out, result):
     result["link"] = el.text
     result["link_rtt_ms"] = float(el.get_attribute("data-rtt-ms") or "nan")
     result["link_loss"] = float(el.get_attribute("data-loss") or "nan")
+    result["link_picture_ms"] = float(el.get_attribute("data-picture-ms") or "nan")
     rect = driver.execute_script("const r = document.getElementById('world').getBoundingClientRect();"
                                  "return {x: r.x, y: r.y, width: r.width, height: r.height};")
     shots = []

@@ -18,7 +18,7 @@ use run::{env, SEED};
 fn main() {
     let (case, s, world, (i, k)) = run::setup();
     let rtt: f64 = env("RTT", "0").parse().unwrap();
-    let link = Link { params: LinkParams::from_rtt_ms(rtt, rtt * 0.5 * 0.1, 0.01).unwrap(), seed: SEED ^ (i << 32) ^ (k << 16) ^ 0x5eed };
+    let link = Link::new(LinkParams::from_rtt_ms(rtt, rtt * 0.5 * 0.1, 0.01).unwrap(), SEED ^ (i << 32) ^ (k << 16) ^ 0x5eed);
     let rate = 1000.0;
     let dt = 1.0 / rate;
     // meters fed side by side, so that their windows line up: the rendered force whole and per

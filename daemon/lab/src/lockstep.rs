@@ -37,30 +37,64 @@ pub struct Link {
     pub params: LinkParams,
     /// the losses' and the jitter's seed
     pub seed: u64,
+    /// `Some(scale)`: each channel goes at the bridges' configured rate (`link.command_hz`,
+    /// `feedback_hz`, `truth_hz`) times `scale`, never slower than `link.min_hz` and
+    /// `min_truth_hz`, as a paced bridge sends (`teleop_link::pace`, a fixed scale where the
+    /// bridge's moves); `None`: every sample at the proxy's rate
+    pub pace: Option<f64>,
 }
 
 impl Link {
-    pub const IDEAL: Link = Link { params: LinkParams::IDEAL, seed: 1 };
+    pub const IDEAL: Link = Link { params: LinkParams::IDEAL, seed: 1, pace: None };
+
+    /// `params` with `seed`, every sample at the proxy's rate.
+    pub fn new(params: LinkParams, seed: u64) -> Self {
+        Self { params, seed, pace: None }
+    }
+
+    /// The period of one channel configured at `hz` with the floor `min_hz`, ns (0: every
+    /// sample).
+    fn period_ns(&self, hz: f64, min_hz: f64) -> u64 {
+        match self.pace {
+            Some(scale) => teleop_link::pace::period(scale, (1e9 / hz) as u64, (1e9 / min_hz) as u64),
+            None => 0,
+        }
+    }
 }
 
 /// One channel one way: samples in flight with when they arrive.
 struct Lane<T> {
     model: LinkModel,
-    flight: VecDeque<(u64, T)>,
+    /// (arrival, sending, sample)
+    flight: VecDeque<(u64, u64, T)>,
+    /// a sample goes only once this long has passed since the last one sent (the newest then:
+    /// a latest-value bridge), ns
+    period_ns: u64,
+    next_ns: u64,
 }
 
 impl<T: Copy> Lane<T> {
-    fn new(link: &Link, channel: u64) -> Self {
-        Self { model: LinkModel::new(link.params, link.seed.wrapping_mul(31).wrapping_add(channel)), flight: VecDeque::new() }
+    fn paced(link: &Link, channel: u64, period_ns: u64) -> Self {
+        Self { model: LinkModel::new(link.params, link.seed.wrapping_mul(31).wrapping_add(channel)), flight: VecDeque::new(), period_ns, next_ns: 0 }
     }
     fn send(&mut self, now: u64, v: T) {
+        if now < self.next_ns {
+            return;
+        }
+        self.next_ns = now + self.period_ns;
         if let Some(due) = self.model.schedule(now) {
-            self.flight.push_back((due, v));
+            self.flight.push_back((due, now, v));
         }
     }
     /// The next sample that has arrived by `now`, in order.
     fn arrived(&mut self, now: u64) -> Option<T> {
-        self.flight.front().is_some_and(|(due, _)| *due <= now).then(|| self.flight.pop_front().expect("front").1)
+        self.arrived_aged(now).map(|(v, _)| v)
+    }
+    /// [`Self::arrived`], with how long it was on the way, ns.
+    fn arrived_aged(&mut self, now: u64) -> Option<(T, u64)> {
+        let (due, sent, v) = *self.flight.front().filter(|(due, _, _)| *due <= now)?;
+        self.flight.pop_front();
+        Some((v, due - sent))
     }
 }
 
@@ -237,7 +271,12 @@ fn drive<S: StylusSource>(
     let mut last_surface = [0.0; 4];
     let mut n = 0;
     let mut failure = None;
-    let (mut commands, mut feedback, mut seen) = (Lane::new(link, 1), Lane::new(link, 2), Lane::new(link, 3));
+    let lc = teleop_link::config::LinkConfig::default();
+    let (mut commands, mut feedback, mut seen) = (
+        Lane::paced(link, 1, link.period_ns(lc.command_hz, lc.min_hz)),
+        Lane::paced(link, 2, link.period_ns(lc.feedback_hz, lc.min_hz)),
+        Lane::paced(link, 3, link.period_ns(lc.truth_hz, lc.min_truth_hz)),
+    );
     let stop = ServoAction { force: [0.0; 3], stop: true };
     device
         .control(&mut |t| {
@@ -298,8 +337,10 @@ fn drive<S: StylusSource>(
                 last_truth = tr;
                 monitor.on_truth(t_s, &tr);
                 seen.send(now, tr);
-                while let Some(tr) = seen.arrived(now) {
-                    on_truth(t_s, &SimTruth { stamp_ns: now, ..tr });
+                while let Some((tr, age)) = seen.arrived_aged(now) {
+                    // restamped with its arrival, its lag kept, as the operator's bridge does
+                    let age_us = if link.params == LinkParams::IDEAL { 0 } else { (age / 1000).clamp(1, u32::MAX as u64) as u32 };
+                    on_truth(t_s, &SimTruth { stamp_ns: now, age_us, ..tr });
                 }
             }
             n += 1;
@@ -318,8 +359,8 @@ mod tests {
 
     #[test]
     fn a_lane_delays_in_order_loses_its_share_and_the_ideal_one_delivers_at_once() {
-        let link = Link { params: LinkParams::from_rtt_ms(300.0, 15.0, 0.1).unwrap(), seed: 5 };
-        let mut lane = Lane::new(&link, 1);
+        let link = Link::new(LinkParams::from_rtt_ms(300.0, 15.0, 0.1).unwrap(), 5);
+        let mut lane = Lane::paced(&link, 1, 0);
         let ms = 1_000_000u64;
         let (mut got, mut last) = (Vec::new(), 0u64);
         for i in 0..2000u64 {
@@ -335,8 +376,31 @@ mod tests {
         }
         let lost = 2000 - got.len() - lane.flight.len();
         assert!((120..280).contains(&lost), "a tenth lost: {lost}");
-        let mut ideal = Lane::new(&Link::IDEAL, 1);
+        let mut ideal = Lane::paced(&Link::IDEAL, 1, 0);
         ideal.send(7, 'x');
         assert_eq!(ideal.arrived(7), Some('x'));
+    }
+
+    #[test]
+    fn a_paced_lane_sends_the_configured_rate_times_the_scale_but_never_below_its_floor() {
+        let ms = 1_000_000u64;
+        let paced = |scale: f64| Link { pace: Some(scale), ..Link::new(LinkParams::from_rtt_ms(100.0, 0.0, 0.0).unwrap(), 5) };
+        // 200 Hz at half: every 10 ms; at 9 %: 18 Hz, held at the 20 Hz floor; 50 Hz at 9 %: 10 Hz
+        assert_eq!(paced(0.5).period_ns(200.0, 20.0), 10 * ms);
+        assert_eq!(paced(0.09).period_ns(200.0, 20.0), 50 * ms);
+        assert_eq!(paced(0.09).period_ns(50.0, 10.0), 100 * ms);
+        assert_eq!(paced(1.0).period_ns(200.0, 20.0), 5 * ms);
+        assert_eq!(Link::new(LinkParams::IDEAL, 1).period_ns(200.0, 20.0), 0, "unpaced: every sample");
+        let mut lane = Lane::paced(&paced(0.09), 1, 50 * ms);
+        let mut got = Vec::new();
+        for i in 0..200u64 {
+            let now = i * 5 * ms;
+            lane.send(now, i);
+            while let Some(v) = lane.arrived(now) {
+                got.push(v);
+            }
+        }
+        // offered every 5 ms for 1 s, one in ten sent, each 50 ms after the last, delayed 50 ms
+        assert_eq!(got, (0..19).map(|k| k * 10).collect::<Vec<_>>());
     }
 }

@@ -134,7 +134,7 @@ fn s2_is_done_over_a_100_ms_link_and_takes_longer_than_on_one_host() {
     let mut s = StackConfig::default();
     s.mapping.case = Case::S2.config();
     let world = || World::from_toml_str(&world_file("default")).unwrap();
-    let link = teleop_lab::lockstep::Link { params: teleop_link::model::LinkParams::from_rtt_ms(100.0, 5.0, 0.01).unwrap(), seed: 3 };
+    let link = teleop_lab::lockstep::Link::new(teleop_link::model::LinkParams::from_rtt_ms(100.0, 5.0, 0.01).unwrap(), 3);
     let mut late = 0u64;
     let apart =
         teleop_lab::lockstep::run_task_over(&s, world(), BOUND_S, link, |t| late += (t.status == shm_types::MapperStatus::RobotStale as u32) as u64).unwrap();
@@ -152,7 +152,7 @@ fn s2_is_done_over_a_100_ms_link_and_takes_longer_than_on_one_host() {
 /// on its way (the operator before it) overshot, re-planned and gave up here.
 #[test]
 fn over_a_300_ms_link_the_operator_moves_and_waits_and_the_task_is_done() {
-    let link = teleop_lab::lockstep::Link { params: teleop_link::model::LinkParams::from_rtt_ms(300.0, 15.0, 0.01).unwrap(), seed: 3 };
+    let link = teleop_lab::lockstep::Link::new(teleop_link::model::LinkParams::from_rtt_ms(300.0, 15.0, 0.01).unwrap(), 3);
     for case in [Case::S2, Case::C3] {
         let mut s = StackConfig::default();
         s.mapping.case = case.config();

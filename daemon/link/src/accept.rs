@@ -122,6 +122,7 @@ impl Inlet {
             return Err(Refused::TooOld { age_ns: age });
         }
         s.set_stamp(now);
+        s.set_age(age);
         Ok((s, age))
     }
 }
@@ -129,12 +130,25 @@ impl Inlet {
 /// A sample whose stamp the bridge may rewrite.
 pub trait StampMut {
     fn set_stamp(&mut self, ns: u64);
+    /// Its age on arrival, for a sample that carries it.
+    fn set_age(&mut self, _age_ns: u64) {}
 }
 
 macro_rules! stamp_mut {
     ($($t:ty),*) => {$( impl StampMut for $t { fn set_stamp(&mut self, ns: u64) { self.stamp_ns = ns; } } )*};
 }
-stamp_mut!(shm_types::RobotCommand, shm_types::RobotFeedback, shm_types::LaserScan, shm_types::SimTruth, shm_types::SimWorld, shm_types::SimRoom);
+stamp_mut!(shm_types::RobotCommand, shm_types::RobotFeedback, shm_types::LaserScan, shm_types::SimWorld, shm_types::SimRoom);
+
+/// The picture keeps its lag: the operator (a person at the view, or the simulated one) judges
+/// what it shows by when it was taken.
+impl StampMut for shm_types::SimTruth {
+    fn set_stamp(&mut self, ns: u64) {
+        self.stamp_ns = ns;
+    }
+    fn set_age(&mut self, age_ns: u64) {
+        self.age_us = (age_ns / 1000).clamp(1, u32::MAX as u64) as u32;
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -190,6 +204,25 @@ mod tests {
         assert_eq!(inlet.admit::<RobotCommand>(&buf, &h, robot(made + 391 * MS), &c).unwrap_err(), Refused::Malformed(Malformed::Layout));
         let k = inlet.counts;
         assert_eq!((k.received, k.accepted, k.too_old, k.stale_order, k.invalid, k.layout), (6, 2, 1, 1, 1, 1));
+    }
+
+    #[test]
+    fn a_picture_keeps_its_age_on_arrival_and_one_made_here_says_zero() {
+        // the operator's bridge, the robot's clock 5000 s ahead
+        let mut c = ClockSync::default();
+        let t1 = 6_000_000 * MS;
+        c.sent(t1);
+        let t2 = (t1 as i64 + 150 * MS as i64 - OFFSET) as u64;
+        c.answered(t1, t2, t2, t1 + 300 * MS).unwrap();
+        let made = 6_001_000 * MS;
+        let truth = shm_types::SimTruth { seq: 1, stamp_ns: (made as i64 - OFFSET) as u64, ..Default::default() };
+        assert_eq!(truth.age_us, 0, "made here: no lag");
+        let mut buf = Vec::new();
+        wire::encode(&mut buf, Channel::SimTruth, truth.stamp_ns, 1, &truth);
+        let h = wire::header(&buf).unwrap();
+        // 150 ms on the way and 270 ms in a queue
+        let (s, age): (shm_types::SimTruth, u64) = Inlet::new(1000 * MS).admit(&buf, &h, made + 420 * MS, &c).unwrap();
+        assert_eq!((s.stamp_ns, age, s.age_us), (made + 420 * MS, 420 * MS, 420_000));
     }
 
     #[test]

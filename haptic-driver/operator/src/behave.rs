@@ -451,7 +451,7 @@ impl Operator {
             return;
         }
         if let Some(st) = self.stroke {
-            if !self.stroke_seen(&st, t, at) {
+            if !self.stroke_seen(&st, t, at, s) {
                 return;
             }
         }
@@ -647,7 +647,7 @@ impl Operator {
 
     fn lift(&mut self, t: f64, at: f64, s: &SimTruth) {
         if let Some(st) = self.stroke {
-            if !self.stroke_seen(&st, t, at) {
+            if !self.stroke_seen(&st, t, at, s) {
                 return;
             }
         }

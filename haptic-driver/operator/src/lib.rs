@@ -407,18 +407,26 @@ impl Operator {
 
     /// The link's round trip as the view shows it (the stations apart), s. Under a delay people
     /// move and wait (Ferrell 1965): after an aimed stroke they look again only at a picture that
-    /// can show its end, one round trip after it. Without this the next correction is aimed from
-    /// a picture of the arm still on its way, and overshoots. Non-finite or negative: ignored.
+    /// can show its end, taken half a round trip after it (by its lag, when the picture tells
+    /// it). Without this the next correction is aimed from a picture of the arm still on its
+    /// way, and overshoots. Non-finite or negative: ignored.
     pub fn see_link(&mut self, rtt_s: f64) {
         if rtt_s.is_finite() && rtt_s >= 0.0 {
             self.link_rtt_s = rtt_s.min(10.0);
         }
     }
 
-    /// Whether a stroke's result can show in a picture that arrived at `at`: after its end and,
-    /// across a link, a round trip after it.
-    fn stroke_seen(&self, st: &Stroke, t: f64, at: f64) -> bool {
-        st.done(t) && at >= st.t1 + self.link_rtt_s
+    /// Whether a stroke's result can show in the picture `s` that arrived at `at`: after the
+    /// stroke's end and, across a link, taken once its last command could have reached the
+    /// robot, half a round trip after it. The picture was taken its lag (`SimTruth::age_us`, as
+    /// the view shows it) before it arrived; a picture whose lag is not told counts as half a
+    /// round trip old. (A picture held up in a queue on the robot's station is older than
+    /// that: judged by the round trip alone, the operator took a picture from before its
+    /// stroke's end for the result, and redid the stroke.)
+    fn stroke_seen(&self, st: &Stroke, t: f64, at: f64, s: &SimTruth) -> bool {
+        let one_way = 0.5 * self.link_rtt_s;
+        let lag = if s.age_us > 0 { s.age_us as f64 * 1e-6 } else { one_way };
+        st.done(t) && at - lag >= st.t1 + one_way
     }
 
     /// The force rendered on the stylus (device frame, N).

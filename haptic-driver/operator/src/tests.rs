@@ -191,3 +191,22 @@ fn a_learnt_stand_off_without_a_spot_falls_back_to_the_trained_one_before_giving
     assert_eq!(op.phase(), Phase::GaveUp, "with the trained stand-off the reason stands");
     assert!(op.gave_up().unwrap().contains("out of the arm's reach"));
 }
+
+#[test]
+fn across_a_link_a_stroke_shows_in_a_picture_taken_once_its_last_command_arrived() {
+    let mut op = operator(1, Switching::Automatic);
+    op.see_link(0.3);
+    let st = Stroke { from: Vector3::zeros(), to: Vector3::new(0.0, 0.0, 0.01), t0: 9.5, t1: 10.0 };
+    let lagged = |ms: u32| SimTruth { age_us: ms * 1000, ..truth(10.0, [1.0, 0.0]) };
+    // a picture that does not tell its lag: one round trip after the stroke's end
+    assert!(!op.stroke_seen(&st, 10.3, 10.29, &lagged(0)));
+    assert!(op.stroke_seen(&st, 10.3, 10.3, &lagged(0)));
+    // one held up in the robot's queue arrives as late but was taken before the stroke ended
+    assert!(!op.stroke_seen(&st, 10.3, 10.3, &lagged(400)));
+    assert!(op.stroke_seen(&st, 10.6, 10.55, &lagged(400)), "taken at 10.15 s, half a round trip after");
+    // not before the stroke itself is done, however fresh the picture
+    assert!(!op.stroke_seen(&st, 9.9, 10.4, &lagged(1)));
+    // on one host (no round trip), any picture after the stroke's end
+    op.see_link(0.0);
+    assert!(op.stroke_seen(&st, 10.0, 10.0, &lagged(0)));
+}

@@ -72,6 +72,13 @@ pub struct Args {
     /// with `--rtt-ms`: the share of samples (datagrams, with `--real`) lost each way
     #[arg(long, default_value_t = 0.01)]
     pub loss: f64,
+    /// with `--rtt-ms`, on the lockstep loop (and a `--real` report's lockstep reference): each
+    /// channel at the bridges' configured rate (`link.command_hz`, `feedback_hz`, `truth_hz`)
+    /// times this share, never below `link.min_hz` / `min_truth_hz`, as a bridge paced to it
+    /// sends (its summary's `pace_scale_p50`); without it every sample crosses at the proxy's
+    /// rate
+    #[arg(long)]
+    pub pace: Option<f64>,
 }
 
 /// The paper's Table 3, simulated robot: T_task S1, S2 (s).
@@ -92,8 +99,9 @@ struct Condition {
     stack: StackConfig,
     world_def: World,
     world_path: PathBuf,
-    /// the link between the stations (ideal: one host)
+    /// the link between the stations (ideal: one host), and its pacing on the lockstep loop
     link: LinkParams,
+    pace: Option<f64>,
 }
 
 fn load_world(p: &PathBuf) -> Result<(String, World)> {
@@ -124,7 +132,7 @@ fn run_lockstep(c: &Condition, spec: &RunSpec, seed: u64, seconds: f64) -> RunRe
     let mut s = c.stack.clone();
     s.operator = evaluation::operator(&s.operator(), seed, spec.operator, spec.repeat);
     // each run its own losses and jitter, the same for every case (paired)
-    let link = teleop_lab::lockstep::Link { params: c.link, seed: seed ^ (spec.operator << 32) ^ (spec.repeat << 16) ^ 0x5eed };
+    let link = teleop_lab::lockstep::Link { params: c.link, seed: seed ^ (spec.operator << 32) ^ (spec.repeat << 16) ^ 0x5eed, pace: c.pace };
     match teleop_lab::lockstep::run_task_over(&s, c.world_def.clone(), seconds, link, |_| {}) {
         Ok(r) => RunResult { spec: *spec, summary: r.summary, slips: r.slips, presses: r.presses, gave_up: r.gave_up, error: None },
         Err(e) => failed(spec, e),
@@ -277,6 +285,14 @@ pub fn run(mut args: Args) -> Result<i32> {
         std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
     };
 
+    if let Some(s) = args.pace {
+        if !(s.is_finite() && s > 0.0 && s <= 1.0) {
+            bail!("--pace must be a share of the configured rates within (0, 1] (got {s})");
+        }
+        if args.rtt_ms.is_empty() {
+            bail!("--pace paces a link: give --rtt-ms");
+        }
+    }
     let links: Vec<(String, LinkParams)> = if args.rtt_ms.is_empty() {
         vec![(String::new(), LinkParams::IDEAL)]
     } else {
@@ -293,6 +309,7 @@ pub fn run(mut args: Args) -> Result<i32> {
         let (world_name, world) = load_world(p)?;
         let name = format!("{world_name}{at}");
         let link = *link;
+        let pace = args.pace.filter(|_| link != LinkParams::IDEAL);
         first_world.get_or_insert((world_name.clone(), world.clone(), p.clone()));
         for &case in &args.cases {
             conds.push(Condition {
@@ -304,6 +321,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                 world_def: world.clone(),
                 world_path: p.clone(),
                 link,
+                pace,
             });
             if case.c_name() == Case::C1 {
                 conds.push(Condition {
@@ -315,6 +333,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                     world_def: world.clone(),
                     world_path: p.clone(),
                     link,
+                    pace,
                 });
             }
         }
@@ -333,6 +352,7 @@ pub fn run(mut args: Args) -> Result<i32> {
                     world_def: w.clone(),
                     world_path: path.clone(),
                     link: LinkParams::IDEAL,
+                    pace: None,
                 });
             }
         }
@@ -411,6 +431,17 @@ pub fn run(mut args: Args) -> Result<i32> {
         took
     )?;
     writeln!(md, "T_task: mean over operators of each operator's mean over its completed runs, ± the 95 % CI over operators (t, N − 1 df); within: the SD of one operator's runs.")?;
+    if let Some(scale) = args.pace {
+        let lc = teleop_link::config::LinkConfig::default();
+        let hz = |h: f64, floor: f64| (h * scale).max(floor).min(h);
+        writeln!(
+            md,
+            "The lockstep link paced to {scale} of the bridges' rates: commands {:.0} Hz, feedback {:.0} Hz, truth {:.0} Hz (`--pace`).",
+            hz(lc.command_hz, lc.min_hz),
+            hz(lc.feedback_hz, lc.min_hz),
+            hz(lc.truth_hz, lc.min_truth_hz)
+        )?;
+    }
     writeln!(md)?;
     writeln!(md, "| world | case | T_task (s) | within SD (s) | completed | collisions (runs) | peak \\|F_e\\| (N) | mode switches | slips: forgotten / double / repositions / replans | hand: suspected / refuted / gone |")?;
     writeln!(md, "|---|---|---|---|---|---|---|---|---|---|")?;

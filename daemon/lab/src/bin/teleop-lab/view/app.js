@@ -400,10 +400,14 @@ function drawTexts(f, now) {
   const ln = $("link");
   if (f.link) {
     const l = f.link, silent = !replay && f.send_ns - l.stamp_ns > 2e9;
-    ln.textContent = silent ? "bridge silent" : l.up ? `RTT ${l.rtt_ms.toFixed(0)} ms · loss ${(100 * l.loss).toFixed(1)} % · rate ${(100 * l.pace_scale).toFixed(0)} %` : "DOWN";
+    // the picture's own lag: a queue on the robot's station makes it older than half a round trip
+    const lag = f.truth && f.truth.age_us > 0 ? f.truth.age_us / 1000 : null;
+    const picture = lag === null ? "" : ` · picture ${lag.toFixed(0)} ms old`;
+    ln.textContent = silent ? "bridge silent" : l.up ? `RTT ${l.rtt_ms.toFixed(0)} ms · loss ${(100 * l.loss).toFixed(1)} % · rate ${(100 * l.pace_scale).toFixed(0)} %${picture}` : "DOWN";
     ln.className = silent || !l.up ? STATUS_CLASS.fault : l.loss > 0.05 || l.rtt_ms > 400 ? STATUS_CLASS.stylus_stale : STATUS_CLASS.running;
     ln.dataset.rttMs = String(l.rtt_ms);
     ln.dataset.loss = String(l.loss);
+    ln.dataset.pictureMs = lag === null ? "" : String(lag);
   } else {
     ln.textContent = "one host";
     ln.className = "idle";
