@@ -374,7 +374,9 @@ pub struct SimTruth {
     pub route_len: u32,
     /// how old the picture was when it reached this station, µs: set by the link's bridge from
     /// its clock estimate, as a camera feed across a link would show its lag (0: made on this
-    /// host, or not known; the field was reserved before, so an older peer sends 0)
+    /// host, or not known; the field was reserved before, so an older peer sends 0, and a
+    /// recording made before it reads back as 0)
+    #[serde(default)]
     pub age_us: u32,
     /// simulated time since the simulator started, s
     pub t_sim: f64,

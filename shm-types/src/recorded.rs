@@ -301,6 +301,7 @@ mod tests {
             stage: 1,
             steps: 1,
             route_len: 2,
+            age_us: 170_000,
             route: [[1.0, 2.0], [3.0, 4.0], [0.0; 2], [0.0; 2]],
             xi,
             ..Default::default()
@@ -340,5 +341,13 @@ mod tests {
             vec!["0"; 1082].join(",")
         );
         assert!(from_json::<LaserScan>(too_many.as_bytes()).is_err());
+    }
+
+    #[test]
+    fn a_picture_recorded_before_it_carried_its_lag_reads_back_with_none() {
+        let mut v: Value = serde_json::from_str(&to_json(&SimTruth { seq: 4, stamp_ns: 5, age_us: 9, ..Default::default() })).unwrap();
+        v.as_object_mut().unwrap().remove("age_us").expect("recorded now");
+        let old: SimTruth = from_json(v.to_string().as_bytes()).unwrap();
+        assert_eq!((old.seq, old.age_us), (4, 0));
     }
 }

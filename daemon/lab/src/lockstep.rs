@@ -52,6 +52,16 @@ impl Link {
         Self { params, seed, pace: None }
     }
 
+    /// How old a picture that was `age_ns` on the way reads on arrival, µs (0 on one host), as
+    /// the operator's bridge sets `SimTruth::age_us`.
+    fn picture_lag_us(&self, age_ns: u64) -> u32 {
+        if self.params == LinkParams::IDEAL {
+            0
+        } else {
+            (age_ns / 1000).clamp(1, u32::MAX as u64) as u32
+        }
+    }
+
     /// The period of one channel configured at `hz` with the floor `min_hz`, ns (0: every
     /// sample).
     fn period_ns(&self, hz: f64, min_hz: f64) -> u64 {
@@ -339,8 +349,7 @@ fn drive<S: StylusSource>(
                 seen.send(now, tr);
                 while let Some((tr, age)) = seen.arrived_aged(now) {
                     // restamped with its arrival, its lag kept, as the operator's bridge does
-                    let age_us = if link.params == LinkParams::IDEAL { 0 } else { (age / 1000).clamp(1, u32::MAX as u64) as u32 };
-                    on_truth(t_s, &SimTruth { stamp_ns: now, age_us, ..tr });
+                    on_truth(t_s, &SimTruth { stamp_ns: now, age_us: link.picture_lag_us(age), ..tr });
                 }
             }
             n += 1;
@@ -366,11 +375,14 @@ mod tests {
         for i in 0..2000u64 {
             let now = i * 5 * ms;
             lane.send(now, i);
-            while let Some(v) = lane.arrived(now) {
+            while let Some((v, on_the_way)) = lane.arrived_aged(now) {
                 assert!(v >= last, "in order");
                 last = v;
                 let age = now - v * 5 * ms;
                 assert!((135 * ms..=170 * ms).contains(&age), "150 ms ± 15 ms one way (and a 5 ms tick): {} ms", age / ms);
+                // its time on the way, to the ns, and no more than its age at this tick
+                assert!(on_the_way <= age && age - on_the_way < 5 * ms, "{on_the_way} ns on the way, {age} ns old");
+                assert_eq!(link.picture_lag_us(on_the_way) as u64, on_the_way / 1000);
                 got.push(v);
             }
         }
@@ -378,7 +390,9 @@ mod tests {
         assert!((120..280).contains(&lost), "a tenth lost: {lost}");
         let mut ideal = Lane::paced(&Link::IDEAL, 1, 0);
         ideal.send(7, 'x');
-        assert_eq!(ideal.arrived(7), Some('x'));
+        assert_eq!(ideal.arrived_aged(7), Some(('x', 0)));
+        assert_eq!(Link::IDEAL.picture_lag_us(0), 0, "one host: made here");
+        assert_eq!(link.picture_lag_us(0), 1, "across a link a lag is always told");
     }
 
     #[test]
@@ -391,7 +405,8 @@ mod tests {
         assert_eq!(paced(0.09).period_ns(50.0, 10.0), 100 * ms);
         assert_eq!(paced(1.0).period_ns(200.0, 20.0), 5 * ms);
         assert_eq!(Link::new(LinkParams::IDEAL, 1).period_ns(200.0, 20.0), 0, "unpaced: every sample");
-        let mut lane = Lane::paced(&paced(0.09), 1, 50 * ms);
+        let link = paced(0.09);
+        let mut lane = Lane::paced(&link, 1, link.period_ns(200.0, 20.0));
         let mut got = Vec::new();
         for i in 0..200u64 {
             let now = i * 5 * ms;

@@ -207,7 +207,7 @@ mod tests {
     }
 
     #[test]
-    fn a_picture_keeps_its_age_on_arrival_and_one_made_here_says_zero() {
+    fn a_picture_keeps_its_age_on_arrival() {
         // the operator's bridge, the robot's clock 5000 s ahead
         let mut c = ClockSync::default();
         let t1 = 6_000_000 * MS;
@@ -216,7 +216,6 @@ mod tests {
         c.answered(t1, t2, t2, t1 + 300 * MS).unwrap();
         let made = 6_001_000 * MS;
         let truth = shm_types::SimTruth { seq: 1, stamp_ns: (made as i64 - OFFSET) as u64, ..Default::default() };
-        assert_eq!(truth.age_us, 0, "made here: no lag");
         let mut buf = Vec::new();
         wire::encode(&mut buf, Channel::SimTruth, truth.stamp_ns, 1, &truth);
         let h = wire::header(&buf).unwrap();

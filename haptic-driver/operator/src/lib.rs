@@ -419,13 +419,14 @@ impl Operator {
     /// Whether a stroke's result can show in the picture `s` that arrived at `at`: after the
     /// stroke's end and, across a link, taken once its last command could have reached the
     /// robot, half a round trip after it. The picture was taken its lag (`SimTruth::age_us`, as
-    /// the view shows it) before it arrived; a picture whose lag is not told counts as half a
-    /// round trip old. (A picture held up in a queue on the robot's station is older than
-    /// that: judged by the round trip alone, the operator took a picture from before its
-    /// stroke's end for the result, and redid the stroke.)
+    /// the view shows it) before it arrived, and at least half a round trip (a lag told
+    /// shorter, a clock estimate's error, does not make the operator look sooner than a round
+    /// trip after the stroke). A picture held up in a queue on the robot's station is older
+    /// than that: judged by the round trip alone, the operator took a picture from before its
+    /// stroke's end for the result, and redid the stroke.
     fn stroke_seen(&self, st: &Stroke, t: f64, at: f64, s: &SimTruth) -> bool {
         let one_way = 0.5 * self.link_rtt_s;
-        let lag = if s.age_us > 0 { s.age_us as f64 * 1e-6 } else { one_way };
+        let lag = (s.age_us as f64 * 1e-6).max(one_way);
         st.done(t) && at - lag >= st.t1 + one_way
     }
 

@@ -198,12 +198,16 @@ fn across_a_link_a_stroke_shows_in_a_picture_taken_once_its_last_command_arrived
     op.see_link(0.3);
     let st = Stroke { from: Vector3::zeros(), to: Vector3::new(0.0, 0.0, 0.01), t0: 9.5, t1: 10.0 };
     let lagged = |ms: u32| SimTruth { age_us: ms * 1000, ..truth(10.0, [1.0, 0.0]) };
-    // a picture that does not tell its lag: one round trip after the stroke's end
-    assert!(!op.stroke_seen(&st, 10.3, 10.29, &lagged(0)));
-    assert!(op.stroke_seen(&st, 10.3, 10.3, &lagged(0)));
+    // a picture that does not tell its lag, or tells less than half the round trip: one round
+    // trip after the stroke's end
+    for lag in [0, 1, 100] {
+        assert!(!op.stroke_seen(&st, 10.3, 10.29, &lagged(lag)), "lag {lag} ms");
+        assert!(op.stroke_seen(&st, 10.31, 10.31, &lagged(lag)), "lag {lag} ms");
+    }
     // one held up in the robot's queue arrives as late but was taken before the stroke ended
-    assert!(!op.stroke_seen(&st, 10.3, 10.3, &lagged(400)));
-    assert!(op.stroke_seen(&st, 10.6, 10.55, &lagged(400)), "taken at 10.15 s, half a round trip after");
+    assert!(!op.stroke_seen(&st, 10.31, 10.31, &lagged(400)));
+    assert!(!op.stroke_seen(&st, 10.6, 10.54, &lagged(400)), "taken at 10.14 s");
+    assert!(op.stroke_seen(&st, 10.6, 10.56, &lagged(400)), "taken at 10.16 s, half a round trip after");
     // not before the stroke itself is done, however fresh the picture
     assert!(!op.stroke_seen(&st, 9.9, 10.4, &lagged(1)));
     // on one host (no round trip), any picture after the stroke's end

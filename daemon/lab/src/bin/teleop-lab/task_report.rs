@@ -436,7 +436,7 @@ pub fn run(mut args: Args) -> Result<i32> {
         let hz = |h: f64, floor: f64| (h * scale).max(floor).min(h);
         writeln!(
             md,
-            "The lockstep link paced to {scale} of the bridges' rates: commands {:.0} Hz, feedback {:.0} Hz, truth {:.0} Hz (`--pace`).",
+            "The lockstep link paced to {scale} of the bridges' rates: commands {:.0} Hz, feedback {:.0} Hz, truth {:.0} Hz (`--pace`; a round trip of 0 without loss is one host, not paced).",
             hz(lc.command_hz, lc.min_hz),
             hz(lc.feedback_hz, lc.min_hz),
             hz(lc.truth_hz, lc.min_truth_hz)
