@@ -401,6 +401,13 @@ pub struct SimTruth {
     pub route: [[f64; 2]; SimTruth::MAX_ROUTE],
 }
 
+impl SimTruth {
+    /// `age_us` for a picture `age_ns` on the way: at least 1, since 0 says "made here".
+    pub fn lag_us(age_ns: u64) -> u32 {
+        (age_ns / 1000).clamp(1, u32::MAX as u64) as u32
+    }
+}
+
 /// robot-proxy → the view and the recorders, once per scan (the laser's rate), with either
 /// backend: one scan as `sensor_msgs/LaserScan` describes it, in the laser's frame (mounted on
 /// the base at `mount`). Invalid returns (REP 117's ±inf, NaN) travel as 0, so every number is

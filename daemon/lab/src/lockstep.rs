@@ -58,7 +58,7 @@ impl Link {
         if self.params == LinkParams::IDEAL {
             0
         } else {
-            (age_ns / 1000).clamp(1, u32::MAX as u64) as u32
+            SimTruth::lag_us(age_ns)
         }
     }
 
@@ -69,6 +69,13 @@ impl Link {
             Some(scale) => teleop_link::pace::period(scale, (1e9 / hz) as u64, (1e9 / min_hz) as u64),
             None => 0,
         }
+    }
+
+    /// The periods of the commands, the feedback and the picture at the bridges' default
+    /// rates (`[link]`), ns (0: every sample).
+    pub fn periods_ns(&self) -> [u64; 3] {
+        let lc = teleop_link::config::LinkConfig::default();
+        [self.period_ns(lc.command_hz, lc.min_hz), self.period_ns(lc.feedback_hz, lc.min_hz), self.period_ns(lc.truth_hz, lc.min_truth_hz)]
     }
 }
 
@@ -281,12 +288,8 @@ fn drive<S: StylusSource>(
     let mut last_surface = [0.0; 4];
     let mut n = 0;
     let mut failure = None;
-    let lc = teleop_link::config::LinkConfig::default();
-    let (mut commands, mut feedback, mut seen) = (
-        Lane::paced(link, 1, link.period_ns(lc.command_hz, lc.min_hz)),
-        Lane::paced(link, 2, link.period_ns(lc.feedback_hz, lc.min_hz)),
-        Lane::paced(link, 3, link.period_ns(lc.truth_hz, lc.min_truth_hz)),
-    );
+    let [p_command, p_feedback, p_truth] = link.periods_ns();
+    let (mut commands, mut feedback, mut seen) = (Lane::paced(link, 1, p_command), Lane::paced(link, 2, p_feedback), Lane::paced(link, 3, p_truth));
     let stop = ServoAction { force: [0.0; 3], stop: true };
     device
         .control(&mut |t| {
@@ -403,6 +406,7 @@ mod tests {
         assert_eq!(paced(0.5).period_ns(200.0, 20.0), 10 * ms);
         assert_eq!(paced(0.09).period_ns(200.0, 20.0), 50 * ms);
         assert_eq!(paced(0.09).period_ns(50.0, 10.0), 100 * ms);
+        assert_eq!(paced(0.09).periods_ns(), [50 * ms, 50 * ms, 100 * ms], "the bridges' default rates: commands, feedback, picture");
         assert_eq!(paced(1.0).period_ns(200.0, 20.0), 5 * ms);
         assert_eq!(Link::new(LinkParams::IDEAL, 1).period_ns(200.0, 20.0), 0, "unpaced: every sample");
         let link = paced(0.09);

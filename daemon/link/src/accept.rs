@@ -146,7 +146,7 @@ impl StampMut for shm_types::SimTruth {
         self.stamp_ns = ns;
     }
     fn set_age(&mut self, age_ns: u64) {
-        self.age_us = (age_ns / 1000).clamp(1, u32::MAX as u64) as u32;
+        self.age_us = Self::lag_us(age_ns);
     }
 }
 

@@ -432,14 +432,11 @@ pub fn run(mut args: Args) -> Result<i32> {
     )?;
     writeln!(md, "T_task: mean over operators of each operator's mean over its completed runs, ± the 95 % CI over operators (t, N − 1 df); within: the SD of one operator's runs.")?;
     if let Some(scale) = args.pace {
-        let lc = teleop_link::config::LinkConfig::default();
-        let hz = |h: f64, floor: f64| (h * scale).max(floor).min(h);
+        let hz = teleop_lab::lockstep::Link { pace: Some(scale), ..teleop_lab::lockstep::Link::IDEAL }.periods_ns().map(|p| 1e9 / p as f64);
         writeln!(
             md,
             "The lockstep link paced to {scale} of the bridges' rates: commands {:.0} Hz, feedback {:.0} Hz, truth {:.0} Hz (`--pace`; a round trip of 0 without loss is one host, not paced).",
-            hz(lc.command_hz, lc.min_hz),
-            hz(lc.feedback_hz, lc.min_hz),
-            hz(lc.truth_hz, lc.min_truth_hz)
+            hz[0], hz[1], hz[2]
         )?;
     }
     writeln!(md)?;
